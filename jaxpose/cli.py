@@ -1,0 +1,99 @@
+"""The ``jaxpose`` command line (DESIGN.md, "Contracts").
+
+``jaxpose demo`` runs every system that has landed on its built-in scene and prints one summary
+table. Each system gets its own subcommand when it lands (``pose``, ``track``, ``multiview``,
+``assembly``, ``synth``). Bad input never produces a traceback: ``ValueError``,
+``FileNotFoundError`` and friends become one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from jaxpose import __version__
+
+EXIT_BAD_INPUT = 2
+
+
+@dataclass(frozen=True)
+class System:
+    """One of the four re-implemented systems and where it stands."""
+
+    command: str
+    paper: str
+    title: str
+    status: str
+
+
+SYSTEMS: tuple[System, ...] = (
+    System("pose", "000", "single-image 3D pose by hierarchical GMM search", "planned"),
+    System("track", "001", "3D tracking with adaptive colour-histogram appearance", "planned"),
+    System("multiview", "002", "multi-view 3D pose and body shape from visual hulls", "planned"),
+    System("assembly", "003", "block-assembly RGB-D video to state graphs", "planned"),
+)
+
+
+def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """Plain-text table with aligned columns."""
+    cells = [list(map(str, header))] + [list(map(str, r)) for r in rows]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _demo(args: argparse.Namespace) -> int:
+    rows = [(s.command, s.paper, s.title, s.status) for s in SYSTEMS]
+    print(f"jaxpose {__version__}: systems on their built-in scenes")
+    print(format_table(("system", "paper", "what it estimates", "status"), rows))
+    return 0
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line on stderr and exit code 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _OneLineParser(
+        prog="jaxpose",
+        description="JAX-accelerated model-based human pose, body shape and assembly parsing.",
+    )
+    parser.add_argument("--version", action="version", version=f"jaxpose {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    demo = sub.add_parser("demo", help="run every system on its built-in scene, print a summary")
+    demo.set_defaults(run=_demo)
+    return parser
+
+
+def _one_line(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return text[0] if text else type(err).__name__
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``jaxpose`` console script; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help / --version exit 0, usage errors exit 2
+        return int(exc.code or 0)
+    run: Callable[[argparse.Namespace], int] | None = getattr(args, "run", None)
+    if run is None:
+        parser.print_help()
+        return 0
+    try:
+        return run(args)
+    except (ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError,
+            PermissionError) as err:
+        print(f"jaxpose {args.command}: error: {_one_line(err)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
