@@ -31,5 +31,5 @@ def best_time(fn: Callable[[], Any], repeats: int = 3, warmup: bool = True) -> f
 
 
 def ratio(peer_s: float, ours_s: float) -> float:
-    """Speed ratio reported by every suite: peer time / jaxpose time (> 1 means jaxpose is faster)."""
+    """Speed ratio of every suite: peer time / jaxpose time (> 1 means jaxpose is faster)."""
     return float(peer_s) / float(ours_s)

@@ -1,7 +1,6 @@
 """Shared pytest configuration.
 
-Tests run with jaxtyping's runtime shape checks on (``--jaxtyping-packages`` in pyproject.toml)
-and in float32, the library default. Hypothesis profiles keep property tests quick on 2 CPUs.
+Tests run in float32, the library default. Hypothesis profiles keep property tests quick on 2 CPUs.
 """
 
 import os
