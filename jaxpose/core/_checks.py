@@ -30,6 +30,7 @@ ShapeSpec = tuple[Any, ...]
 
 __all__ = [
     "is_concrete",
+    "host_values",
     "check_array",
     "check_key",
     "check_positive",
@@ -49,6 +50,16 @@ def float_dtype() -> jnp.dtype:
 def is_concrete(x: Any) -> bool:
     """True when ``x`` holds values (not a tracer inside jit/vmap/grad)."""
     return not isinstance(x, jax.core.Tracer)
+
+
+def host_values(x: Any) -> np.ndarray | None:
+    """The values of ``x`` as a numpy array, or ``None`` when ``x`` is a tracer.
+
+    Value checks must use this rather than ``jnp`` reductions: inside a trace (a user's
+    ``jax.jit``, ``eval_shape``), ``jnp`` operations on even a concrete array are staged out and
+    return tracers, so ``bool(jnp.all(...))`` would fail.
+    """
+    return np.asarray(x) if is_concrete(x) else None
 
 
 def _spec_str(spec: ShapeSpec) -> str:
@@ -102,6 +113,8 @@ def check_array(
     dims: dict[str, int] | None = None,
     dtype: str = "float",
     finite: bool = True,
+    positive: bool = False,
+    nonnegative: bool = False,
     allow_empty: bool = False,
 ) -> jax.Array:
     """Validate ``x`` and return it as a JAX array.
@@ -114,6 +127,8 @@ def check_array(
         dtype: ``"float"`` (real numbers, cast to the default float dtype unless already
             floating), ``"int"`` (integer dtype required), ``"bool"`` or ``"any"``.
         finite: reject NaN/inf (only checked for concrete floating arrays).
+        positive: require every value > 0 (concrete arrays only).
+        nonnegative: require every value >= 0 (concrete arrays only).
         allow_empty: accept arrays with a zero-sized dimension.
 
     Raises:
@@ -130,6 +145,9 @@ def check_array(
             raise ValueError(f"{name}: expected an array, could not convert ({err})") from None
         if x.dtype == object:
             raise ValueError(f"{name}: expected a numeric array, got a ragged or object array")
+    # Read the values (for the value checks) before any jnp call: inside a trace, even
+    # jnp.asarray of a numpy constant is staged out and returns a tracer.
+    values = host_values(x)
     kind = np.dtype(x.dtype).kind
     if dtype == "float":
         if kind not in "fiub":
@@ -149,9 +167,13 @@ def check_array(
         _check_shape(name, tuple(x.shape), shape, dims)
     if not allow_empty and x.size == 0:
         raise ValueError(f"{name}: expected a non-empty array, got shape {tuple(x.shape)}")
-    if finite and is_concrete(x) and jnp.issubdtype(x.dtype, jnp.inexact):
-        if not bool(jnp.all(jnp.isfinite(x))):
+    if finite and values is not None and values.dtype.kind == "f":
+        if not np.all(np.isfinite(values)):
             raise ValueError(f"{name}: contains NaN or infinite values")
+    if values is not None and positive and not np.all(values > 0):
+        raise ValueError(f"{name}: expected positive values, got min {np.min(values)}")
+    if values is not None and nonnegative and not np.all(values >= 0):
+        raise ValueError(f"{name}: expected non-negative values, got min {np.min(values)}")
     return x
 
 

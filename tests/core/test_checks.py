@@ -75,3 +75,25 @@ def test_scalars_keys_and_choices():
     check_key("key", jax.random.PRNGKey(0))
     with pytest.raises(ValueError, match="key: expected a jax.random key"):
         check_key("key", 0)
+
+
+def test_concrete_constants_inside_a_trace_are_still_checked():
+    bad = np.array([1.0, np.nan])
+
+    def f(x):
+        check_array("constant", bad)
+        return x
+
+    with pytest.raises(ValueError, match="constant: contains NaN"):
+        jax.jit(f)(1.0)
+    with pytest.raises(ValueError, match="constant: contains NaN"):
+        jax.eval_shape(f, 1.0)
+
+
+def test_positive_and_nonnegative_arrays():
+    check_array("variances", np.ones(3), positive=True)
+    with pytest.raises(ValueError, match="variances: expected positive values, got min 0"):
+        check_array("variances", np.array([1.0, 0.0]), positive=True)
+    check_array("weights", np.array([0.0, 1.0]), nonnegative=True)
+    with pytest.raises(ValueError, match="weights: expected non-negative values"):
+        check_array("weights", np.array([-1.0, 1.0]), nonnegative=True)
