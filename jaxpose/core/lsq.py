@@ -1,0 +1,519 @@
+"""Batched multi-start nonlinear least squares on optimistix, with box bounds and early exit.
+
+Solves ``min_theta 0.5 * ||r(theta, args)||^2`` from ``M`` starting points at once. The steps are
+optimistix's Gauss-Newton-family solvers (``LevenbergMarquardt``, ``GaussNewton``, ``Dogleg``,
+``IndirectLevenbergMarquardt``); this module owns the batching over starts, the box bounds, the
+stopping rules and the result handling. Users:
+
+* planar template registration, paper 003 section 4.2.2 eq. 7 / section 5.3.2: the rigid motion
+  ``(R, tau)`` of a template, ``tau`` initialised at a segment centroid and 25 rotations uniformly
+  on the circle as starts;
+* joint angles from end-effector targets, paper 002 section 5 eq. 7: Levenberg-Marquardt with
+  ``theta_min <= theta <= theta_max``.
+
+Cost convention: ``cost = 0.5 * sum(r ** 2)``, the same as ``scipy.optimize.least_squares``'s
+``cost`` and optimistix's objective.
+
+Why a plain ``jax.vmap(optimistix.least_squares)`` over the starts is slow. Under ``vmap`` the
+solver's ``while_loop`` keeps running until *every* start has terminated, and each masked step of
+a finished start costs a full step. In float32 several starts never meet optimistix's Cauchy
+criterion (``|dy| < atol + rtol |y|`` *and* ``|dr_i| < atol + rtol |r_i|`` for every residual):
+near the minimum the residuals jitter at rounding level, steps get rejected, the trust region
+shrinks and rejected steps never terminate, so the batch runs to ``max_steps``. Starts caught in
+a poor local minimum or a flat valley also take long. This module therefore runs the
+optimistix ``init``/``step``/``terminate`` protocol in its own batched loop and stops a start
+when (documented rule, see :class:`EarlyExit`):
+
+1. optimistix's Cauchy criterion holds (``status == CONVERGED``), or
+2. its cost has not decreased by more than a factor ``(1 - rtol)`` for ``patience`` consecutive
+   steps (the cost stopped decreasing, cf. scipy's ``ftol``; ``CONVERGED``), or
+3. after ``min_steps`` steps, the best start (lowest cost) has converged and this start's cost
+   exceeds ``(1 + margin)`` times the best cost (``DOMINATED``). Levenberg-Marquardt never
+   increases a start's cost, so such a start can only still win by descending past the best
+   later; ``margin`` and ``min_steps`` bound how aggressive this is and ``early_exit=None``
+   switches rules 2-3 off (then only the Cauchy criterion and ``max_steps`` stop a start),
+4. or it runs out of steps (``MAX_STEPS``) or produces non-finite values or a failed linear
+   solve (``FAILED``).
+
+The batch stops when every start has stopped.
+
+Box bounds (paper 002 eq. 7). optimistix 0.1.0 has no bounded least squares, so bounds are two
+optimistix solves per start:
+
+* phase 1, smooth reparametrisation with the chosen solver and loosened tolerances
+  (``sqrt(rtol)``, ``sqrt(atol)``): ``theta = lo + (hi - lo) * sigmoid(z)`` for components bounded
+  on both sides, ``theta = lo + softplus(z)`` (lower only), ``theta = hi - softplus(z)`` (upper
+  only), ``theta = z`` (unbounded); ``z`` is unconstrained. The map is monotone with a non-zero
+  derivative everywhere, so it has no spurious stationary points (a periodic ``sin`` map makes
+  every corner of the box one), but it reaches a bound only as ``z -> +-inf``: solutions on a
+  bound are approached ever more slowly. Phase 1 only has to find the basin and the active set;
+* phase 2, active-set polish with optimistix's ``Dogleg`` (SVD linear solver) at the full
+  tolerances: from the phase-1 point, solve for ``y`` with ``theta = clip(y, lo, hi)``. A
+  component pushed past its bound is held exactly on it (its Jacobian column is zero: the reduced
+  Gauss-Newton problem of the free components, which SVD solves despite the zero column), the
+  free components converge at the unconstrained rate. Dogleg takes the full Gauss-Newton step
+  inside its unit initial trust region; a freshly started LM (damping 1) can stall at rounding
+  level here. Phase 2's result replaces phase 1's only if its cost is not higher.
+
+Starts must lie inside the box (``ValueError`` otherwise); starts within ``1e-3`` of the interval
+of a bound are moved that far inside so that phase 1 can move them. Accuracy against
+``scipy.optimize.least_squares(bounds=...)`` (float64) in float32 (``tests/core/test_lsq.py``):
+active components exactly on their bound, free components within ``1e-4`` relative, cost within
+``1e-5`` relative on a curve fit; on reachable inverse-kinematics targets the residual norm is
+below ``1e-6`` (float32 rounding of link-length-1 coordinates is ~1e-7); on unreachable ones
+(stretched arm, a degenerate large-residual minimum where Gauss-Newton methods converge only
+linearly) the cost is within ``1e-4`` relative and the angles within ``1e-3`` rad.
+
+Gradients. ``best_value`` and ``best_cost`` are differentiable with respect to ``args`` (and
+``lower`` / ``upper``) by the implicit function theorem through optimistix's
+``ImplicitAdjoint``: the optimality condition is ``grad_theta 0.5 ||r||^2 = 0`` for free
+components and ``theta_i = bound_i`` for active ones (on a bound, gradient pointing outwards).
+The per-start fields carry no gradient. Needs a non-singular reduced Hessian at the best start.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int, PyTree
+
+from jaxpose.core._checks import (
+    check_array,
+    check_choice,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    host_values,
+    is_concrete,
+)
+
+__all__ = [
+    "CONVERGED",
+    "DOMINATED",
+    "MAX_STEPS",
+    "FAILED",
+    "SOLVERS",
+    "LINEAR_SOLVERS",
+    "EarlyExit",
+    "DEFAULT_EARLY_EXIT",
+    "MultiStartResult",
+    "multistart_least_squares",
+]
+
+CONVERGED = 0
+"""Status: stopped by optimistix's Cauchy criterion or because the cost stopped decreasing."""
+DOMINATED = 1
+"""Status: stopped early because a converged start was better by more than the margin."""
+MAX_STEPS = 2
+"""Status: ran out of steps."""
+FAILED = 3
+"""Status: non-finite iterate or a failed linear solve."""
+_RUNNING = -1
+
+SOLVERS: dict[str, Callable[[float, float], optx.AbstractLeastSquaresSolver]] = {
+    "lm": optx.LevenbergMarquardt,
+    "gauss_newton": optx.GaussNewton,
+    "dogleg": optx.Dogleg,
+    "indirect_lm": optx.IndirectLevenbergMarquardt,
+}
+"""Solver names accepted by :func:`multistart_least_squares` and the optimistix class used."""
+
+LINEAR_SOLVERS: dict[str, Callable[[], lx.AbstractLinearSolver]] = {
+    "qr": lx.QR,
+    "cholesky": lambda: lx.Normal(lx.Cholesky()),
+    "svd": lx.SVD,
+}
+"""Linear solvers for the (damped) Gauss-Newton step: ``"qr"`` factorises the Jacobian (robust,
+the optimistix default for LM); ``"cholesky"`` solves the normal equations ``J^T J`` (squares the
+condition number; much faster for tall Jacobians with few parameters, e.g. image registration);
+``"svd"`` takes the pseudo-inverse (rank-deficient Jacobians; used by the bound polish)."""
+
+_START_INSET = 1e-3  # fraction of the interval by which starts on a bound are moved inside
+
+
+class EarlyExit(NamedTuple):
+    """Stopping rules 2 and 3 of the module docstring.
+
+    Attributes:
+        patience: stop a start whose cost has not decreased by a factor ``(1 - rtol)`` for this
+            many consecutive steps (rule 2).
+        min_steps: rule 3 applies only after this many batch steps.
+        margin: rule 3 stops starts whose cost exceeds ``(1 + margin) * best_cost``.
+    """
+
+    patience: int = 10
+    min_steps: int = 10
+    margin: float = 0.1
+
+
+DEFAULT_EARLY_EXIT = EarlyExit()
+"""The default stopping rules of :func:`multistart_least_squares`."""
+
+
+class MultiStartResult(NamedTuple):
+    """Per-start solutions and the best one (leading batch axes added by an outer vmap).
+
+    Attributes:
+        value: ``(M, P)`` final parameters of each start (inside the bounds).
+        cost: ``(M,)`` ``0.5 * sum(r ** 2)`` at ``value`` (scipy's ``cost`` convention).
+        num_steps: ``(M,)`` optimistix steps taken (both phases when bounded; the first step
+            of each phase only evaluates the start).
+        success: ``(M,)`` whether the start converged (``status == CONVERGED``).
+        status: ``(M,)`` one of ``CONVERGED``, ``DOMINATED``, ``MAX_STEPS``, ``FAILED``.
+        best_index: index of the start with the lowest cost.
+        best_value: ``(P,)`` ``value[best_index]``; differentiable (implicit function theorem).
+        best_cost: ``cost`` at ``best_value``; differentiable.
+    """
+
+    value: Float[Array, "M P"]
+    cost: Float[Array, " M"]
+    num_steps: Int[Array, " M"]
+    success: Bool[Array, " M"]
+    status: Int[Array, " M"]
+    best_index: Int[Array, ""]
+    best_value: Float[Array, " P"]
+    best_cost: Float[Array, ""]
+
+
+class _Config(eqx.Module):
+    """Static configuration of one solve (hashable, so it is a static jit argument)."""
+
+    solver: str
+    rtol: float
+    atol: float
+    max_steps: int
+    early_exit: EarlyExit | None
+    linear_solver: str
+
+    def make_solver(self) -> optx.AbstractLeastSquaresSolver:
+        linear = LINEAR_SOLVERS[self.linear_solver]()
+        return SOLVERS[self.solver](rtol=self.rtol, atol=self.atol, linear_solver=linear)
+
+
+class _Phase(NamedTuple):
+    """Outcome of one batched optimistix run: ``y`` in the phase's own parametrisation."""
+
+    y: Float[Array, "M P"]
+    cost: Float[Array, " M"]
+    num_steps: Int[Array, " M"]
+    status: Int[Array, " M"]
+
+
+def _where(mask: Bool[Array, " M"], new: PyTree, old: PyTree) -> PyTree:
+    """Leaf-wise ``where`` with ``mask`` broadcast over each leaf's trailing axes."""
+
+    def pick(a, b):
+        m = mask.reshape(mask.shape + (1,) * (jnp.ndim(a) - 1))
+        return jnp.where(m, a, b)
+
+    return jax.tree_util.tree_map(pick, new, old)
+
+
+def _run_phase(fn, y0, args, cfg: _Config, status0: Int[Array, " M"]) -> _Phase:
+    """Run the solver from every row of ``y0`` in one batched loop with the stopping rules.
+
+    ``fn(y, args) -> (residual, None)``. Rows whose ``status0`` is not ``_RUNNING`` are left
+    alone (their cost is reported as ``inf``).
+    """
+    solver = cfg.make_solver()
+    tags: frozenset[object] = frozenset()
+    f_struct = jax.eval_shape(lambda y: fn(y, args)[0], y0[0])
+    state0 = eqx.filter_vmap(lambda y: solver.init(fn, y, args, {}, f_struct, None, tags))(y0)
+    dynamic0, static = eqx.partition(state0, eqx.is_array)
+
+    def step_one(y, dynamic):
+        state = eqx.combine(dynamic, static)
+        y_new, state_new, _ = solver.step(fn, y, args, {}, state, tags)
+        terminate, result = solver.terminate(fn, y_new, args, {}, state_new, tags)
+        ok = (result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(y_new))
+        # Cost at the last accepted point (AbstractGaussNewton keeps its residual in f_info).
+        cost = 0.5 * jnp.sum(state_new.f_info.residual**2)
+        return y_new, eqx.filter(state_new, eqx.is_array), terminate, ok, cost
+
+    step_all = eqx.filter_vmap(step_one)
+    rule = cfg.early_exit
+    num = y0.shape[0]
+    inf = jnp.full((num,), jnp.inf, y0.dtype)
+    carry0 = (jnp.array(0), y0, dynamic0, status0, jnp.zeros((num,), jnp.int32), inf, inf,
+              jnp.zeros((num,), jnp.int32))
+
+    def cond(carry):
+        k, _, _, status, *_ = carry
+        return (k < cfg.max_steps) & jnp.any(status == _RUNNING)
+
+    def body(carry):
+        k, y, dynamic, status, steps, cost, ref, stall = carry
+        running = status == _RUNNING
+        y_new, dyn_new, terminate, ok, cost_new = step_all(y, dynamic)
+        cost_new = jnp.where(jnp.isfinite(cost_new), cost_new, jnp.inf)
+        improved = cost_new < ref * (1 - cfg.rtol)
+        stall_new = jnp.where(improved, 0, stall + 1)
+        ref_new = jnp.where(improved, cost_new, ref)
+        steps_new = steps + 1
+        converged = terminate
+        if rule is not None:
+            converged = converged | (stall_new >= rule.patience)
+        status_new = jnp.where(
+            ~ok, FAILED,
+            jnp.where(converged, CONVERGED,
+                      jnp.where(steps_new >= cfg.max_steps, MAX_STEPS, _RUNNING)))
+        keep = running & ok
+        y, dynamic, cost = _where(keep, (y_new, dyn_new, cost_new), (y, dynamic, cost))
+        status, steps, ref, stall = _where(
+            running, (status_new, steps_new, ref_new, stall_new), (status, steps, ref, stall))
+        if rule is not None:
+            best = jnp.argmin(cost)
+            dominated = (
+                (status == _RUNNING)
+                & (status[best] == CONVERGED)
+                & (k + 1 >= rule.min_steps)
+                & (cost > (1 + rule.margin) * cost[best])
+            )
+            status = jnp.where(dominated, DOMINATED, status)
+        return k + 1, y, dynamic, status, steps, cost, ref, stall
+
+    _, y, _, status, steps, cost, _, _ = jax.lax.while_loop(cond, body, carry0)
+    status = jnp.where(status == _RUNNING, MAX_STEPS, status)
+    return _Phase(y, cost, steps, status)
+
+
+def _safe_bounds(lower, upper):
+    """Finite stand-ins for infinite bounds (so that ``where`` never meets ``inf - inf``)."""
+    has_lo, has_hi = jnp.isfinite(lower), jnp.isfinite(upper)
+    lo = jnp.where(has_lo, lower, 0.0)
+    hi = jnp.where(has_hi, upper, jnp.where(has_lo, lo + 1.0, 1.0))
+    return has_lo, has_hi, lo, hi
+
+
+def _to_box(z, lower, upper):
+    """Phase-1 map from unconstrained ``z`` to ``theta`` strictly inside the box."""
+    has_lo, has_hi, lo, hi = _safe_bounds(lower, upper)
+    both = lo + (hi - lo) * jax.nn.sigmoid(z)
+    bump = jax.nn.softplus(z)
+    return jnp.where(has_lo & has_hi, both,
+                     jnp.where(has_lo, lo + bump, jnp.where(has_hi, hi - bump, z)))
+
+
+def _from_box(theta, lower, upper):
+    """Inverse of :func:`_to_box`, after moving points within ``_START_INSET`` of a bound."""
+    has_lo, has_hi, lo, hi = _safe_bounds(lower, upper)
+    u = jnp.clip((theta - lo) / (hi - lo), _START_INSET, 1 - _START_INSET)
+    gap = jnp.maximum(jnp.where(has_lo, theta - lo, hi - theta), _START_INSET)
+    return jnp.where(has_lo & has_hi, jnp.log(u) - jnp.log1p(-u),
+                     jnp.where(has_lo | has_hi, gap + jnp.log(-jnp.expm1(-gap)), theta))
+
+
+def _cost(fn, theta, args):
+    return 0.5 * jnp.sum(fn(theta, args) ** 2)
+
+
+def _solve_all(fn, starts, args, lower, upper, cfg: _Config):
+    """All phases for all starts; returns per-start values, costs, steps and statuses."""
+    running = jnp.full(starts.shape[:1], _RUNNING, jnp.int32)
+    if lower is None:
+        direct = _run_phase(lambda y, a: (fn(y, a), None), starts, args, cfg, running)
+        return direct.y, direct.cost, direct.num_steps, direct.status
+
+    def phase1_fn(z, a):
+        return fn(_to_box(z, lower, upper), a), None
+
+    def phase2_fn(y, a):
+        return fn(jnp.clip(y, lower, upper), a), None
+
+    loose = eqx.tree_at(lambda c: (c.rtol, c.atol), cfg, (cfg.rtol**0.5, cfg.atol**0.5))
+    smooth = _run_phase(phase1_fn, _from_box(starts, lower, upper), args, loose, running)
+    theta1 = _to_box(smooth.y, lower, upper)
+    worth_polishing = (smooth.status == CONVERGED) | (smooth.status == MAX_STEPS)
+    # Dogleg takes full Gauss-Newton steps inside its (initially unit) trust region; a freshly
+    # started LM would damp them with lambda = 1 and can stall at rounding level. SVD copes with
+    # the zero Jacobian columns of clipped components.
+    strict = eqx.tree_at(lambda c: (c.solver, c.linear_solver), cfg, ("dogleg", "svd"))
+    polish = _run_phase(phase2_fn, theta1, args, strict,
+                        jnp.where(worth_polishing, _RUNNING, smooth.status))
+    take = worth_polishing & (polish.cost <= smooth.cost)
+    value = jnp.where(take[:, None], jnp.clip(polish.y, lower, upper), theta1)
+    cost = jnp.where(take, polish.cost, smooth.cost)
+    status = jnp.where(take, polish.status, smooth.status)
+    return value, cost, smooth.num_steps + polish.num_steps, status
+
+
+class _Aux(NamedTuple):
+    value: Array
+    cost: Array
+    num_steps: Array
+    status: Array
+    best_index: Array
+    active_lo: Array
+    active_hi: Array
+
+
+def _primal(inputs):
+    """``inputs -> (best theta, per-start aux)``; the primal of the implicit adjoint."""
+    fn, starts, args, lower, upper, cfg, _ = inputs
+    value, cost, steps, status = _solve_all(fn, starts, args, lower, upper, cfg)
+    cost = jnp.where(jnp.isfinite(cost), cost, jnp.inf)
+    best = jnp.argmin(cost)
+    theta = value[best]
+    if lower is None:
+        active_lo = active_hi = jnp.zeros(theta.shape, bool)
+    else:
+        grad = jax.grad(_cost, argnums=1)(fn, theta, args)
+        tol = 1e-5 * (1 + jnp.abs(theta))
+        active_lo = (theta - lower <= tol) & (grad > 0)
+        active_hi = (upper - theta <= tol) & (grad < 0)
+    return theta, _Aux(value, cost, steps, status, best, active_lo, active_hi)
+
+
+def _rewrite(theta, aux: _Aux, inputs):
+    """Optimality condition at the best start: zero gradient, or on the active bound."""
+    fn, _, args, lower, upper, _, _ = inputs
+    grad = jax.grad(_cost, argnums=1)(fn, theta, args)
+    if lower is None:
+        return grad
+    _, _, lo, hi = _safe_bounds(lower, upper)
+    return jnp.where(aux.active_lo, theta - lo, jnp.where(aux.active_hi, theta - hi, grad))
+
+
+# jaxtyping's import hook wraps functions; optimistix's implicit_jvp wants plain global ones.
+_primal = inspect.unwrap(_primal)
+_rewrite = inspect.unwrap(_rewrite)
+
+
+@eqx.filter_jit
+def _solve(residual_fn, starts, args, lower, upper, cfg: _Config) -> MultiStartResult:
+    def flat(theta, a):
+        return jnp.ravel(residual_fn(theta, a))
+
+    fn = eqx.filter_closure_convert(flat, starts[0], args)
+    inputs = (fn, jax.lax.stop_gradient(starts), args, lower, upper, cfg)
+    theta, aux = optx.ImplicitAdjoint().apply(_primal, _rewrite, inputs, frozenset())
+    aux = jax.lax.stop_gradient(aux)
+    status = aux.status
+    return MultiStartResult(
+        value=aux.value,
+        cost=aux.cost,
+        num_steps=aux.num_steps,
+        success=status == CONVERGED,
+        status=status,
+        best_index=aux.best_index,
+        best_value=theta,
+        best_cost=_cost(fn, theta, args),
+    )
+
+
+@eqx.filter_jit
+def _start_residuals(residual_fn, starts, args):
+    return jax.vmap(lambda s: jnp.ravel(residual_fn(s, args)))(starts)
+
+
+def _check_bound(name: str, bound: Any, num_params: int, dtype) -> Array:
+    bound = check_array(name, bound, finite=False)
+    if bound.ndim == 0:
+        bound = jnp.full((num_params,), bound)
+    check_array(name, bound, (num_params,), finite=False)
+    values = host_values(bound)
+    if values is not None and np.any(np.isnan(values)):
+        raise ValueError(f"{name}: contains NaN")
+    return bound.astype(dtype)
+
+
+def multistart_least_squares(
+    residual_fn: Callable[[Array, Any], Array],
+    starts: Float[Array, "M P"] | np.ndarray,
+    args: Any = None,
+    *,
+    solver: str = "lm",
+    rtol: float = 1e-5,
+    atol: float = 1e-6,
+    max_steps: int = 256,
+    lower: Any = None,
+    upper: Any = None,
+    early_exit: EarlyExit | None = DEFAULT_EARLY_EXIT,
+    linear_solver: str = "qr",
+) -> MultiStartResult:
+    """Minimise ``0.5 * ||residual_fn(theta, args)||^2`` from every row of ``starts`` at once.
+
+    Implements the multi-start registration of paper 003 eq. 7 (section 5.3.2: 25 starts) and
+    the bounded joint-angle solve of paper 002 eq. 7 (``lower <= theta <= upper``). Compiled
+    once per ``residual_fn`` object, shapes and static options; works under ``jax.vmap`` over
+    independent problems (batched ``args`` / ``starts``) and under ``jax.grad`` (with respect to
+    ``args`` through ``best_value`` / ``best_cost``, module docstring).
+
+    Args:
+        residual_fn: ``(theta (P,), args) -> residuals`` (any shape, flattened), pure JAX.
+        starts: ``(M, P)`` starting points, inside the bounds when bounds are given.
+        args: pytree passed to ``residual_fn``.
+        solver: one of :data:`SOLVERS` (``"lm"``, ``"gauss_newton"``, ``"dogleg"``,
+            ``"indirect_lm"``).
+        rtol, atol: optimistix's Cauchy tolerances (> 0), also the relative cost decrease that
+            counts as progress for ``early_exit.patience``. The defaults suit float32.
+        max_steps: step budget per start and phase (>= 1).
+        lower, upper: ``(P,)`` (or scalar) box bounds, ``-inf`` / ``inf`` where unbounded;
+            give both or neither (use ``-inf`` / ``inf`` for a one-sided box).
+        early_exit: stopping rules 2-3 (module docstring), or ``None`` to stop starts only by
+            optimistix's criterion and ``max_steps``.
+        linear_solver: one of :data:`LINEAR_SOLVERS` (``"qr"`` or ``"cholesky"``).
+
+    Returns:
+        A :class:`MultiStartResult`.
+
+    Raises:
+        ValueError: naming the argument, for a non-callable ``residual_fn``, ``starts`` not
+            ``(M, P)`` or not finite, an unknown ``solver``, non-positive ``rtol`` / ``atol``,
+            ``max_steps < 1``, bounds of the wrong shape, NaN or with ``lower >= upper``, starts
+            outside the bounds, residuals that are NaN/inf at a start, or bad ``early_exit``.
+    """
+    if not callable(residual_fn):
+        raise ValueError(f"residual_fn: expected a callable, got {type(residual_fn).__name__}")
+    starts = check_array("starts", starts, ("M", "P"), finite=False)
+    starts_np = host_values(starts)
+    if starts_np is not None and not np.all(np.isfinite(starts_np)):
+        raise ValueError("starts: contains NaN or infinite values")
+    check_choice("solver", solver, tuple(SOLVERS))
+    check_choice("linear_solver", linear_solver, tuple(LINEAR_SOLVERS))
+    check_positive("rtol", rtol)
+    check_positive("atol", atol)
+    max_steps = check_int("max_steps", max_steps, minimum=1)
+    if early_exit is not None:
+        if not isinstance(early_exit, EarlyExit):
+            raise ValueError(f"early_exit: expected EarlyExit or None, got {early_exit!r}")
+        check_int("early_exit.patience", early_exit.patience, minimum=1)
+        check_int("early_exit.min_steps", early_exit.min_steps, minimum=0)
+        check_nonnegative("early_exit.margin", early_exit.margin)
+    if (lower is None) != (upper is None):
+        raise ValueError("lower, upper: give both bounds or neither (use -inf / inf)")
+    if lower is not None:
+        num_params = starts.shape[1]
+        lower = _check_bound("lower", lower, num_params, starts.dtype)
+        upper = _check_bound("upper", upper, num_params, starts.dtype)
+        lo, hi = host_values(lower), host_values(upper)
+        if lo is not None and hi is not None:
+            if np.any(lo >= hi):
+                raise ValueError(f"lower, upper: expected lower < upper, got {lo} and {hi}")
+            if starts_np is not None:
+                outside = np.any((starts_np < lo) | (starts_np > hi), axis=1)
+                if np.any(outside):
+                    rows = np.flatnonzero(outside).tolist()
+                    raise ValueError(f"starts: rows {rows} lie outside [lower, upper]")
+    if starts_np is not None and all(is_concrete(x) for x in jax.tree_util.tree_leaves(args)):
+        residuals = _start_residuals(residual_fn, starts, args)  # compiled once, cached
+    else:
+        residuals = eqx.filter_eval_shape(residual_fn, starts[0], args)
+    if not isinstance(residuals, jax.Array | jax.ShapeDtypeStruct) or not jnp.issubdtype(
+            residuals.dtype, jnp.floating):
+        raise ValueError(f"residual_fn: expected one floating array of residuals, got {residuals}")
+    if isinstance(residuals, jax.Array):
+        bad = ~np.all(np.isfinite(np.asarray(residuals)), axis=1)
+        if np.any(bad):
+            rows = np.flatnonzero(bad).tolist()
+            raise ValueError(f"residual_fn: returned NaN or inf at starts rows {rows}")
+    cfg = _Config(solver, float(rtol), float(atol), max_steps, early_exit, linear_solver)
+    return _solve(residual_fn, starts, args, lower, upper, cfg)
