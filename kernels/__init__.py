@@ -1,8 +1,25 @@
 """Low-level numeric kernels shared by the layers of jaxpose, installed as ``jaxpose.kernels``.
 
-Pure JAX implementations (with optional Pallas variants) of the innermost loops: the max-plus
-step of Viterbi, soft rasterisation, histogram binning, bilinear sampling and distance
-transforms. Each kernel lands with the issue that first needs it.
+Pure JAX implementations of the innermost loops; they import nothing from the layers above
+(only the boundary checks of ``jaxpose._checks``).
+
+    maxplus   max-plus vector-matrix and matrix-matrix products (dense and sparse) and the
+              argmax used by Viterbi back-tracking (jaxpose.core.hmm).
+    bilinear  differentiable bilinear image sampling with a validity mask (registration).
 """
 
-__all__: list[str] = []
+from jaxpose.kernels.bilinear import bilinear_sample
+from jaxpose.kernels.maxplus import (
+    maxplus_argmax,
+    maxplus_matmul,
+    maxplus_vecmat,
+    maxplus_vecmat_sparse,
+)
+
+__all__ = [
+    "bilinear_sample",
+    "maxplus_argmax",
+    "maxplus_matmul",
+    "maxplus_vecmat",
+    "maxplus_vecmat_sparse",
+]

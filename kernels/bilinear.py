@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Shaped
 
-from jaxpose.core._checks import check_array, check_choice
+from jaxpose._checks import check_array, check_choice
 
 __all__ = ["bilinear_sample"]
 

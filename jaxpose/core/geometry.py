@@ -42,8 +42,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
+from jaxpose._checks import check_array, check_choice, host_values, is_concrete
 from jaxpose.core import _rotation_math as rm
-from jaxpose.core._checks import check_array, check_choice, host_values, is_concrete
 
 __all__ = [
     "EULER_ORDERS",

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxpose.core._checks import (
+from jaxpose._checks import (
     check_array,
     check_int,
     check_key,

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxpose.core._checks import check_array, check_int, check_key, check_nonnegative, host_values
+from jaxpose._checks import check_array, check_int, check_key, check_nonnegative, host_values
 from jaxpose.core.gmm import (
     GMM,
     Scalar,

@@ -85,7 +85,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int, PyTree
 
-from jaxpose.core._checks import (
+from jaxpose._checks import (
     check_array,
     check_choice,
     check_int,

@@ -41,7 +41,7 @@ from jax import lax
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, ArrayLike, Bool, Float, Key, PRNGKeyArray, PyTree
 
-from jaxpose.core._checks import (
+from jaxpose._checks import (
     check_array,
     check_int,
     check_key,

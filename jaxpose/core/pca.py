@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from jaxpose.core._checks import check_array, check_int, check_nonnegative, check_positive
+from jaxpose._checks import check_array, check_int, check_nonnegative, check_positive
 
 __all__ = ["PCA", "fit_pca", "n_components_for_variance", "ridge_map"]
 

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxpose.core._checks import (
+from jaxpose._checks import (
     check_array,
     check_choice,
     check_int,

@@ -1,0 +1,606 @@
+"""Viterbi max-sum decoding with beam pruning, and transition estimation (paper 003 sec. 4.2).
+
+The assembly parser of paper 003 models a video as an HMM over assembly states s_t with
+per-frame observation log-likelihoods log p(I_t | s_t) (template registration, sec. 4.2.2) and
+decodes the MAP state sequence by max-sum message passing (eq. 5):
+
+    delta_1(s)     = log pi(s) + log p(I_1 | s)
+    delta_t(s)     = max_r [delta_{t-1}(r) + log A(r, s)] + log p(I_t | s)
+    log_score      = max_s delta_T(s) = max_{s_1:T} log p(I_1:T, s_1:T)
+
+Beam pruning (sec. 4.2.1, eq. 6) drops, after each step, every state whose best prefix score is
+below G times the best one, ``delta_t(s) < log G + max_r delta_t(r)``; pruned states stay in the
+static-shaped arrays as ``-inf``. The hypothesis set at t + 1 is every state with nonzero
+transition probability from a surviving state (at t = 1: every state with nonzero initial
+probability). States whose prefix score is already ``-inf`` (probability zero) are treated as
+pruned for every G, so the hypothesis set only grows from possible states; G = 0 is exact Viterbi.
+
+Everything is in log space; ``-inf`` in ``log_initial``, ``log_transition`` or
+``log_likelihood`` marks an impossible start, move or observation and never produces NaN.
+
+Implementation notes. Prefix scores are carried relative to their running best (offsets summed
+apart), so argmaxes compare numbers of order one instead of |log p| ~ 1e4-1e5 where float32
+rounding flips near-ties. The sequential schedule stores these (T, S) scores rather than
+(T, S) back-pointers and recomputes the back-pointer of the decoded state only, on the way
+back: a max-only step vectorises on XLA:CPU while the (value, index) reduction behind
+``jnp.argmax`` does not (see ``jaxpose.kernels.maxplus``), which made it ~10x faster at S = 311.
+
+Public API:
+    Decoding            result NamedTuple (path, log_score, visited, visited_fraction).
+    SparseTransitions   in-neighbour lists of a sparse transition matrix, ``from_dense``.
+    max_sum             decode one sequence (``schedule="sequential"`` or ``"associative"``).
+    max_sum_batch       decode a batch of sequences of different lengths (vmap + length masks).
+    TransitionEstimate  result NamedTuple of :func:`estimate_transitions`.
+    estimate_transitions  initial / transition log-probabilities from labelled state
+                        sequences (empirical counts; add-one or the paper's empty-state
+                        smoothing, sec. 5.3.2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
+from jaxpose._checks import (
+    check_array,
+    check_choice,
+    check_int,
+    check_probability,
+    host_values,
+    is_concrete,
+)
+from jaxpose.kernels.maxplus import (
+    maxplus_argmax,
+    maxplus_matmul,
+    maxplus_vecmat,
+    maxplus_vecmat_sparse,
+)
+
+__all__ = [
+    "Decoding",
+    "SparseTransitions",
+    "max_sum",
+    "max_sum_batch",
+    "TransitionEstimate",
+    "estimate_transitions",
+    "PADDING",
+]
+
+SCHEDULES = ("sequential", "associative")
+SMOOTHINGS = ("none", "add_one", "empty_state")
+PADDING = -1  # value of Decoding.path past the sequence length
+_STATE_MULTIPLE = 32  # dense sequential decoding pads S up to a multiple of this
+_UNROLL = 4  # unroll of the forward scan (measured ~1.5x faster than 1 on CPU for S = 311)
+
+
+class Decoding(NamedTuple):
+    """Result of :func:`max_sum` (a leading batch axis N for :func:`max_sum_batch`).
+
+    Attributes:
+        path: ``(T,) int32`` MAP state sequence argmax_{s_1:T} p(I_1:T, s_1:T) (eq. 5); with
+            pruning, the best sequence inside the pruned hypothesis sets. Entries at
+            ``t >= length`` are padding and equal ``PADDING`` (-1).
+        log_score: ``()`` log p(I_1:T, s_1:T) of ``path``, which is the max over all paths when
+            G = 0 (and never above it when G > 0). ``-inf`` when no path is possible (then
+            ``path`` is arbitrary).
+        visited: ``(T, S) bool`` hypothesis set at each step (sec. 4.2.1): ``visited[0]`` is the
+            support of the initial distribution, ``visited[t]`` every state reachable with
+            nonzero transition probability from a state that survived pruning at t - 1.
+            False at ``t >= length``.
+        visited_fraction: ``()`` mean of ``visited`` over the valid steps, as plotted in the
+            paper's Fig. 8 (bottom row).
+    """
+
+    path: Int[Array, "*batch T"]
+    log_score: Float[Array, "*batch"]
+    visited: Bool[Array, "*batch T S"]
+    visited_fraction: Float[Array, "*batch"]
+
+
+class SparseTransitions(NamedTuple):
+    """A transition matrix stored as in-neighbour lists, for large sparse state spaces.
+
+    A step costs O(S B) instead of O(S^2). Each row lists, in increasing source order, the
+    possible predecessors of one destination state; unused slots have ``log_prob = -inf`` (and
+    any valid index as predecessor).
+
+    Attributes:
+        predecessors: ``(S, B) int32``; ``predecessors[j, b]`` is a possible source of state j.
+        log_prob: ``(S, B)``; ``log_prob[j, b]`` = log p(s_t = j | s_{t-1} = predecessors[j, b]).
+    """
+
+    predecessors: Int[Array, "S B"]
+    log_prob: Float[Array, "S B"]
+
+    @classmethod
+    def from_dense(
+        cls, log_transition: ArrayLike, max_in_degree: int | np.integer | None = None
+    ) -> SparseTransitions:
+        """Build the in-neighbour lists of a dense ``(S, S)`` log transition matrix.
+
+        Args:
+            log_transition: ``(S, S)``, row = from, column = to; ``-inf`` = impossible move.
+            max_in_degree: B, the number of slots per state; default the largest number of
+                finite entries in a column (at least 1). Must not be smaller than that.
+
+        B depends on the values, so this runs on concrete arrays (not inside ``jax.jit``).
+
+        Raises:
+            ValueError: on a bad matrix or a too small ``max_in_degree``.
+        """
+        log_a = np.asarray(_check_log("log_transition", log_transition, ("S", "S"), {}))
+        possible = np.isfinite(log_a.T)  # (to, from)
+        needed = max(int(possible.sum(axis=1).max()), 1)
+        if max_in_degree is None:
+            max_in_degree = needed
+        elif check_int("max_in_degree", max_in_degree, minimum=1) < needed:
+            raise ValueError(
+                f"max_in_degree: expected >= {needed} (the largest in-degree), got {max_in_degree}"
+            )
+        # stable sort puts each destination's possible sources first, in increasing order
+        order = np.argsort(~possible, axis=1, kind="stable")[:, :max_in_degree]
+        log_prob = np.take_along_axis(log_a.T, order, axis=1)
+        return cls(jnp.asarray(order, dtype=jnp.int32), jnp.asarray(log_prob))
+
+    def to_dense(self) -> Float[Array, "S S"]:
+        """The dense ``(S, S)`` log transition matrix (row = from), ``-inf`` where absent."""
+        return _to_dense(self.predecessors, self.log_prob)
+
+
+@jax.jit
+def _to_dense(
+    predecessors: Int[Array, "S B"], log_prob: Float[Array, "S B"]
+) -> Float[Array, "S S"]:
+    num_states = predecessors.shape[0]
+    dest = jnp.broadcast_to(jnp.arange(num_states)[:, None], predecessors.shape)
+    dense = jnp.full((num_states, num_states), -jnp.inf, log_prob.dtype)
+    return dense.at[predecessors, dest].max(log_prob)
+
+
+Transitions = Float[Array, "S S"] | SparseTransitions
+
+
+# ----------------------------------------------------------------------------- kernels
+
+
+def _relax(delta: Float[Array, " S"], transitions: Transitions) -> Float[Array, " S"]:
+    """max_r delta(r) + log A(r, s) for every s (dense or sparse)."""
+    if isinstance(transitions, SparseTransitions):
+        return maxplus_vecmat_sparse(delta, transitions.predecessors, transitions.log_prob)
+    return maxplus_vecmat(delta, transitions)
+
+
+def _best_source(
+    delta: Float[Array, " S"], transitions: Transitions, state: Int[Array, ""]
+) -> Int[Array, ""]:
+    """argmax_r delta(r) + log A(r, state): the back-pointer of one state, O(S) or O(B)."""
+    if isinstance(transitions, SparseTransitions):
+        sources = transitions.predecessors[state]
+        scores = delta[sources] + transitions.log_prob[state]
+        return sources[jnp.argmax(scores)].astype(jnp.int32)
+    return jnp.argmax(delta + transitions[:, state]).astype(jnp.int32)
+
+
+def _normalise(x: Float[Array, "*shape"], axis) -> tuple[Float[Array, "*shape"], Array]:
+    """``(x - m, m)`` with m the max of x over ``axis`` (kept dims), 0 where that max is -inf.
+
+    Scores are kept relative to their running best (the offsets are summed separately) so that
+    every argmax compares numbers of order one, not the O(T) joint log-probability itself: with
+    T = 1000 the latter reaches ~1e4 where float32 resolves only ~1e-3.
+    """
+    best = jnp.max(x, axis=axis, keepdims=True)
+    best = jnp.where(best > -jnp.inf, best, 0.0)
+    return x - best, best
+
+
+def _prune(delta: Float[Array, " S"], log_g: Float[Array, ""]) -> tuple[Array, Array]:
+    """Eq. 6: mask (-inf) every state with delta < log G + max delta (log G = -inf keeps all).
+
+    Returns the surviving scores relative to the best one and that best score.
+    """
+    relative, best = _normalise(delta, axis=None)
+    return jnp.where(relative >= log_g, relative, -jnp.inf), best[0]
+
+
+def _sequential(
+    log_initial: Float[Array, " S"],
+    transitions: Transitions,
+    log_likelihood: Float[Array, "T S"],
+    log_g: Float[Array, ""],
+    length: Int[Array, ""],
+) -> tuple[Int[Array, " T"], Float[Array, ""], Bool[Array, "T-1 S"]]:
+    """Forward max-only scan storing the pruned prefix scores, then an O(T S) backtrack.
+
+    Back-pointers are not stored: on the way back the source of the decoded state at t is
+    recomputed as argmax_r delta_{t-1}(r) + log A(r, s_t), from the same float values the forward
+    max used, so the result is identical to a stored-back-pointer Viterbi.
+    """
+    num_steps = log_likelihood.shape[0]
+    steps = jnp.arange(1, num_steps)
+
+    def forward(carry, inputs):
+        delta, offset = carry
+        lik, t = inputs
+        reached = _relax(delta, transitions)
+        new, best = _prune(reached + lik, log_g)
+        valid = t < length
+        carry = jnp.where(valid, new, delta), jnp.where(valid, offset + best, offset)
+        return carry, (delta, valid & (reached > -jnp.inf))
+
+    first = _prune(log_initial + log_likelihood[0], log_g)
+    (last_delta, offset), (deltas, visited) = lax.scan(
+        forward, first, (log_likelihood[1:], steps), unroll=_UNROLL
+    )
+    last = jnp.argmax(last_delta).astype(jnp.int32)
+
+    def backward(state, inputs):
+        delta, t = inputs
+        prev = jnp.where(t < length, _best_source(delta, transitions, state), state)
+        return prev, prev
+
+    _, earlier = lax.scan(backward, last, (deltas, steps), reverse=True)
+    return jnp.concatenate([earlier, last[None]]), offset + jnp.max(last_delta), visited
+
+
+def _maxplus_combine(early: tuple[Array, Array], late: tuple[Array, Array]):
+    """Product of two offset-normalised max-plus matrices (M, c), meaning M + c."""
+    # the barrier stops XLA from fusing the O(S^3) product into both of its consumers (the max
+    # and the subtraction), which recomputed it (measured 5x slower for S = 46 on CPU)
+    product = lax.optimization_barrier(maxplus_matmul(early[0], late[0]))
+    product, best = _normalise(product, axis=(-2, -1))
+    return product, early[1] + late[1] + best[..., 0, 0]
+
+
+def _associative(
+    log_initial: Float[Array, " S"],
+    log_transition: Float[Array, "S S"],
+    log_likelihood: Float[Array, "T S"],
+    length: Int[Array, ""],
+) -> tuple[Int[Array, " T"], Float[Array, ""], Bool[Array, "T-1 S"]]:
+    """Parallel-in-time max-sum: O(T S^3) work, O(S^3 log T) depth.
+
+    Step t >= 1 is the max-plus matrix E_t(r, s) = log A(r, s) + log p(I_t | s) and step 0 the
+    matrix whose every row is delta_1, so every row of the prefix product E_0 E_1 ... E_t is
+    delta_{t+1}. Padding steps are the max-plus identity. Every matrix is carried as
+    (M - max M, max M) for precision. Back-pointers for all t come from one vectorised argmax;
+    the backtrack composes them with a second associative scan over the reversed steps.
+    """
+    num_steps, num_states = log_likelihood.shape
+    valid = jnp.arange(1, num_steps) < length
+    identity = jnp.where(jnp.eye(num_states, dtype=bool), 0.0, -jnp.inf)
+    moves = log_transition[None] + log_likelihood[1:, None, :]
+    moves = jnp.where(valid[:, None, None], moves, identity)
+    first = jnp.broadcast_to(log_initial + log_likelihood[0], (1, num_states, num_states))
+    matrices, offsets = _normalise(jnp.concatenate([first, moves]), axis=(-2, -1))
+    matrices = lax.optimization_barrier(matrices)  # built once, not inside the first products
+    prefix, offsets = lax.associative_scan(_maxplus_combine, (matrices, offsets[:, 0, 0]))
+    deltas = prefix[:, 0, :]  # delta_{t+1} - offsets[t]
+
+    pointers = jax.vmap(maxplus_argmax, in_axes=(0, None))(deltas[:-1], log_transition)
+    states = jnp.arange(num_states, dtype=jnp.int32)
+    pointers = jnp.where(valid[:, None], pointers, states)
+    reached = jnp.take_along_axis(deltas[:-1], pointers, axis=1) + log_transition[pointers, states]
+    visited = valid[:, None] & (reached > -jnp.inf)
+
+    # maps[t][s] = state at t of the best path ending in s at T - 1 (suffix compositions)
+    suffix = jnp.concatenate([pointers, states[None]])[::-1]
+    maps = lax.associative_scan(lambda acc, step: jnp.take_along_axis(step, acc, -1), suffix)
+    last = jnp.argmax(deltas[-1]).astype(jnp.int32)
+    return maps[::-1, last], offsets[-1] + jnp.max(deltas[-1]), visited
+
+
+def _pad_states(
+    log_initial: Float[Array, " S"],
+    log_transition: Float[Array, "S S"],
+    log_likelihood: Float[Array, "T S"],
+) -> tuple[Array, Array, Array]:
+    """Append impossible (-inf) states up to a multiple of ``_STATE_MULTIPLE``.
+
+    They are never reached, so paths and scores are unchanged; XLA:CPU vectorises the dense
+    max-plus step better on such sizes (measured ~1.2x at S = 311 -> 320).
+    """
+    pad = -log_initial.shape[0] % _STATE_MULTIPLE
+    return (jnp.pad(log_initial, (0, pad), constant_values=-jnp.inf),
+            jnp.pad(log_transition, ((0, pad), (0, pad)), constant_values=-jnp.inf),
+            jnp.pad(log_likelihood, ((0, 0), (0, pad)), constant_values=-jnp.inf))
+
+
+def _decode_one(
+    log_initial: Float[Array, " S"],
+    transitions: Transitions,
+    log_likelihood: Float[Array, "T S"],
+    log_g: Float[Array, ""],
+    length: Int[Array, ""],
+    schedule: str,
+) -> Decoding:
+    if schedule == "sequential":
+        num_states = log_initial.shape[0]
+        if not isinstance(transitions, SparseTransitions):
+            log_initial, transitions, log_likelihood = _pad_states(
+                log_initial, transitions, log_likelihood
+            )
+        path, log_score, visited = _sequential(
+            log_initial, transitions, log_likelihood, log_g, length
+        )
+        log_initial, visited = log_initial[:num_states], visited[:, :num_states]
+    else:
+        dense = (
+            transitions.to_dense() if isinstance(transitions, SparseTransitions) else transitions
+        )
+        path, log_score, visited = _associative(log_initial, dense, log_likelihood, length)
+    visited = jnp.concatenate([(log_initial > -jnp.inf)[None], visited])
+    path = jnp.where(jnp.arange(path.shape[0]) < length, path, PADDING)
+    fraction = jnp.sum(visited) / (length * visited.shape[1])
+    return Decoding(path, log_score, visited, fraction.astype(log_score.dtype))
+
+
+_decode = jax.jit(_decode_one, static_argnames="schedule")
+
+
+@partial(jax.jit, static_argnames="schedule")
+def _decode_batch(
+    log_initial: Float[Array, " S"],
+    transitions: Transitions,
+    log_likelihood: Float[Array, "N T S"],
+    log_g: Float[Array, ""],
+    lengths: Int[Array, " N"],
+    schedule: str,
+) -> Decoding:
+    one = partial(_decode_one, schedule=schedule)
+    return jax.vmap(one, in_axes=(None, None, 0, None, 0))(
+        log_initial, transitions, log_likelihood, log_g, lengths
+    )
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _outside(x: Array, low: int, high: int) -> bool:
+    """True when a concrete ``x`` has a value outside ``[low, high]``; False for a tracer."""
+    values = host_values(x)
+    return values is not None and bool(np.any((values < low) | (values > high)))
+
+
+def _check_log(name: str, x: ArrayLike, shape: tuple, dims: dict) -> Array:
+    """A log-probability array: -inf allowed, NaN and +inf rejected (concrete values only)."""
+    x = check_array(name, x, shape, dims=dims, finite=False)
+    values = host_values(x)
+    if values is not None and bool(np.any(np.isnan(values) | (values == np.inf))):
+        raise ValueError(f"{name}: contains NaN or +inf (log-probabilities must be < +inf)")
+    return x
+
+
+def _check_transitions(log_transition: object, dims: dict) -> Transitions:
+    if not isinstance(log_transition, SparseTransitions):
+        return _check_log("log_transition", log_transition, ("S", "S"), dims)
+    predecessors = check_array(
+        "log_transition.predecessors", log_transition.predecessors, ("S", "B"), dims=dims,
+        dtype="int",
+    )
+    if _outside(predecessors, 0, dims["S"] - 1):
+        raise ValueError(f"log_transition.predecessors: expected indices in [0, {dims['S']})")
+    log_prob = _check_log("log_transition.log_prob", log_transition.log_prob, ("S", "B"), dims)
+    return SparseTransitions(predecessors.astype(jnp.int32), log_prob)
+
+
+def _check_inputs(log_initial, log_transition, log_likelihood, prune, schedule, batched):
+    dims: dict[str, int] = {}
+    log_initial = _check_log("log_initial", log_initial, ("S",), dims)
+    transitions = _check_transitions(log_transition, dims)
+    lik_shape = ("N", "T", "S") if batched else ("T", "S")
+    log_likelihood = _check_log("log_likelihood", log_likelihood, lik_shape, dims)
+    check_choice("schedule", schedule, SCHEDULES)
+    check_probability("prune", prune)
+    concrete = is_concrete(prune) if isinstance(prune, jax.Array) else True
+    if concrete and float(prune) >= 1.0:
+        raise ValueError(f"prune: expected G in [0, 1), got {float(prune)}")
+    if schedule == "associative" and not (concrete and float(prune) == 0.0):
+        raise ValueError(
+            "prune: beam pruning is sequential by nature; use schedule='sequential' "
+            "(the associative schedule needs prune=0)"
+        )
+    log_g = jnp.log(jnp.asarray(prune, dtype=log_likelihood.dtype))
+    return log_initial, transitions, log_likelihood, log_g, dims
+
+
+def _check_lengths(name: str, length: ArrayLike | None, shape: tuple, dims: dict) -> Array:
+    num_steps = dims["T"]
+    if length is None:
+        return jnp.full(tuple(dims[d] for d in shape), num_steps, dtype=jnp.int32)
+    if isinstance(length, int | np.integer) and not isinstance(length, bool):
+        length = np.asarray(length)
+    length = check_array(name, length, shape, dims=dims, dtype="int")
+    if _outside(length, 1, num_steps):
+        raise ValueError(f"{name}: expected values in [1, T={num_steps}], got {np.asarray(length)}")
+    return length.astype(jnp.int32)
+
+
+# ----------------------------------------------------------------------------- public decoding
+
+
+def max_sum(
+    log_initial: ArrayLike,
+    log_transition: ArrayLike | SparseTransitions,
+    log_likelihood: ArrayLike,
+    *,
+    prune: ArrayLike = 0.0,
+    schedule: str = "sequential",
+    length: ArrayLike | None = None,
+) -> Decoding:
+    """Viterbi max-sum decoding of one sequence (paper 003 eq. 5) with beam pruning (eq. 6).
+
+    Args:
+        log_initial: ``(S,)`` log pi(s) = log p(s_1 = s); ``-inf`` = impossible start.
+        log_transition: ``(S, S)`` log p(s_t = j | s_{t-1} = i) at ``[i, j]`` (row = from), or a
+            :class:`SparseTransitions` with the same S.
+        log_likelihood: ``(T, S)`` log p(I_t | s_t = s) (sums of log-likelihoods, e.g. RGB +
+            depth, are fine, sec. 5.3.2).
+        prune: the pruning coefficient G in [0, 1); 0 = exact Viterbi. May be a traced scalar
+            with the sequential schedule (changing G never recompiles).
+        schedule: ``"sequential"`` (``lax.scan`` over t, O(T S^2) or O(T S B) work) or
+            ``"associative"`` (parallel in time, ``lax.associative_scan`` over max-plus matrix
+            products: O(T S^3) work but O(log T) depth, worthwhile only on parallel hardware for
+            small S). Pruning is inherently sequential, so ``"associative"`` with ``prune > 0``
+            raises ``ValueError``.
+        length: number of valid steps in [1, T] (default T); steps past it are ignored.
+
+    Returns:
+        A :class:`Decoding`.
+
+    Raises:
+        ValueError: shape mismatch between the three inputs, NaN or +inf in them, G outside
+            [0, 1), an unknown schedule, pruning with the associative schedule, or a length
+            outside [1, T]; the message names the argument.
+    """
+    log_initial, transitions, log_likelihood, log_g, dims = _check_inputs(
+        log_initial, log_transition, log_likelihood, prune, schedule, batched=False
+    )
+    length = _check_lengths("length", length, (), dims)
+    return _decode(log_initial, transitions, log_likelihood, log_g, length, schedule=schedule)
+
+
+def max_sum_batch(
+    log_initial: ArrayLike,
+    log_transition: ArrayLike | SparseTransitions,
+    log_likelihood: ArrayLike,
+    lengths: ArrayLike | None = None,
+    *,
+    prune: ArrayLike = 0.0,
+    schedule: str = "sequential",
+) -> Decoding:
+    """:func:`max_sum` over N sequences padded to a common T (one compiled, vmapped call).
+
+    Args:
+        log_initial, log_transition, prune, schedule: shared by all sequences, as in
+            :func:`max_sum`.
+        log_likelihood: ``(N, T, S)``; entries past a sequence's length are ignored.
+        lengths: ``(N,)`` integer valid lengths in [1, T] (default all T).
+
+    Returns:
+        A :class:`Decoding` whose fields carry a leading axis N.
+    """
+    log_initial, transitions, log_likelihood, log_g, dims = _check_inputs(
+        log_initial, log_transition, log_likelihood, prune, schedule, batched=True
+    )
+    lengths = _check_lengths("lengths", lengths, ("N",), dims)
+    return _decode_batch(log_initial, transitions, log_likelihood, log_g, lengths,
+                         schedule=schedule)
+
+
+# ----------------------------------------------------------------------------- estimation
+
+
+class TransitionEstimate(NamedTuple):
+    """Result of :func:`estimate_transitions` (paper 003 sec. 5.3.1-5.3.2).
+
+    Attributes:
+        log_initial: ``(S,)`` log of the normalised initial counts.
+        log_transition: ``(S, S)`` log of the row-normalised transition counts (row = from);
+            ``-inf`` where the (smoothed) count is zero. A row with no counts at all (a state
+            never left in the data) becomes absorbing: log 1 = 0 on its diagonal, ``-inf``
+            elsewhere, so the matrix stays stochastic without inventing moves.
+        initial_counts: ``(S,)`` smoothed counts of s_1.
+        transition_counts: ``(S, S)`` smoothed counts of (s_t, s_{t+1}) pairs.
+    """
+
+    log_initial: Float[Array, " S"]
+    log_transition: Float[Array, "S S"]
+    initial_counts: Float[Array, " S"]
+    transition_counts: Float[Array, "S S"]
+
+
+@partial(jax.jit, static_argnames=("num_states", "smoothing"))
+def _estimate(
+    states: Int[Array, "N T"],
+    lengths: Int[Array, " N"],
+    empty_state: Int[Array, ""],
+    num_states: int,
+    smoothing: str,
+) -> TransitionEstimate:
+    valid = jnp.arange(states.shape[1]) < lengths[:, None]
+    states = jnp.where(valid, states, 0)  # padding may hold anything
+    pair_valid = valid[:, 1:].astype(float)
+    dtype = pair_valid.dtype
+    counts = jnp.zeros((num_states, num_states), dtype)
+    counts = counts.at[states[:, :-1], states[:, 1:]].add(pair_valid)
+    initial = jnp.zeros(num_states, dtype).at[states[:, 0]].add(1.0)
+    if smoothing == "add_one":
+        counts, initial = counts + 1.0, initial + 1.0
+    elif smoothing == "empty_state":  # every move into and every move out of the empty state
+        counts = counts.at[:, empty_state].add(1.0).at[empty_state, :].add(1.0)
+    totals = counts.sum(axis=1, keepdims=True)
+    absorbing = jnp.eye(num_states, dtype=dtype)
+    probs = jnp.where(totals > 0, counts / jnp.where(totals > 0, totals, 1.0), absorbing)
+    return TransitionEstimate(
+        jnp.log(initial / initial.sum()), jnp.log(probs), initial, counts
+    )
+
+
+def estimate_transitions(
+    sequences: Sequence | ArrayLike,
+    num_states: int | np.integer,
+    *,
+    lengths: ArrayLike | None = None,
+    smoothing: str = "none",
+    empty_state: int | np.integer = 0,
+) -> TransitionEstimate:
+    """Empirical initial and transition log-probabilities from labelled state sequences.
+
+    Paper 003 sec. 5.3.1 estimates the transition distribution "using the empirical
+    distribution of the training set"; sec. 5.3.2 smooths it for the child's-play data.
+
+    Args:
+        sequences: a list of 1-D integer state sequences (each of length >= 1), or a padded
+            ``(N, T)`` integer array together with ``lengths``.
+        num_states: S; labels must lie in [0, S).
+        lengths: ``(N,)`` valid lengths in [1, T] for a padded array (default all T); entries
+            past a length are ignored (any value).
+        smoothing: ``"none"`` (raw counts), ``"add_one"`` (one extra count on every (from, to)
+            pair and every initial state) or ``"empty_state"`` (the paper's variant: one extra
+            count on every transition leading into ``empty_state`` and one on every transition
+            leading out of it, so the empty -> empty move gets two; initial counts raw).
+        empty_state: index of the empty assembly state, used by ``"empty_state"``.
+
+    Returns:
+        A :class:`TransitionEstimate` (float32 by default; see it for rows without counts).
+
+    Raises:
+        ValueError: naming the argument, on ragged/non-integer input, labels out of range,
+            lengths outside [1, T], unknown smoothing or a bad ``num_states``/``empty_state``.
+    """
+    num_states = check_int("num_states", num_states, minimum=1)
+    check_choice("smoothing", smoothing, SMOOTHINGS)
+    empty_state = check_int("empty_state", empty_state, minimum=0)
+    if empty_state >= num_states:
+        raise ValueError(f"empty_state: expected an index in [0, {num_states}), got {empty_state}")
+    if isinstance(sequences, list | tuple):
+        if lengths is not None:
+            raise ValueError("lengths: only used with a padded array, not a list of sequences")
+        if len(sequences) == 0:
+            raise ValueError("sequences: expected at least one sequence")
+        rows = [np.asarray(check_array(f"sequences[{i}]", s, (None,), dtype="int"))
+                for i, s in enumerate(sequences)]
+        lengths = np.array([len(r) for r in rows])
+        states = np.zeros((len(rows), lengths.max()), dtype=np.int32)
+        for row, seq in zip(states, rows, strict=True):
+            row[: len(seq)] = seq
+    else:
+        states = check_array("sequences", sequences, (None, None), dtype="int")
+    dims = {"N": states.shape[0], "T": states.shape[1]}
+    lengths = _check_lengths("lengths", lengths, ("N",), dims)
+    states = jnp.asarray(states, dtype=jnp.int32)
+
+    labels, valid_lengths = host_values(states), host_values(lengths)
+    if labels is not None and valid_lengths is not None:
+        valid = np.arange(labels.shape[1]) < valid_lengths[:, None]
+        if np.any(valid & ((labels < 0) | (labels >= num_states))):
+            raise ValueError(f"sequences: expected state labels in [0, {num_states})")
+    return _estimate(states, lengths, jnp.asarray(empty_state), num_states=num_states,
+                     smoothing=smoothing)

@@ -1,0 +1,79 @@
+"""Max-plus (tropical) kernels behind Viterbi max-sum decoding (paper 003 sec. 4.2).
+
+In the max-plus semiring "addition" is ``max`` and "multiplication" is ``+``, so one Viterbi step
+(the max-sum message of paper 003 eq. 5) is a max-plus vector-matrix product and a run of steps is
+a max-plus matrix product, which is associative (the basis of the parallel-in-time schedule).
+All kernels work on log-probabilities where ``-inf`` marks an impossible move; ``-inf + -inf``
+stays ``-inf``, so no NaN can appear as long as no input is ``+inf`` or NaN.
+
+Kernels:
+    maxplus_vecmat         best[j] = max_i delta[i] + log_A[i, j]  (dense, O(S^2)).
+    maxplus_vecmat_sparse  the same with each destination's B possible sources listed, O(S B).
+    maxplus_argmax         source[j] = argmax_i delta[i] + log_A[i, j]  (dense back-pointers).
+    maxplus_matmul         C[i, k] = max_j A[i, j] + B[j, k].
+
+The value and the argmax are separate kernels on purpose: on XLA:CPU a plain max-reduction over
+the source axis is vectorised while the (value, index) reduction behind ``jnp.argmax`` is not,
+and measured ~20x slower for S = 311. The sequential decoder therefore runs max-only steps and
+recovers back-pointers along the decoded path alone. Ties are broken towards the lowest source
+index (``jnp.argmax`` returns the first maximum).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+__all__ = ["maxplus_vecmat", "maxplus_vecmat_sparse", "maxplus_argmax", "maxplus_matmul"]
+
+
+def maxplus_vecmat(
+    delta: Float[Array, " S"], log_transition: Float[Array, "S S"]
+) -> Float[Array, " S"]:
+    """Dense max-plus vector-matrix product.
+
+    Args:
+        delta: best prefix log-score of each source state.
+        log_transition: ``log_transition[i, j]`` = log p(s_t = j | s_{t-1} = i) (row = from).
+
+    Returns:
+        ``best[j] = max_i delta[i] + log_transition[i, j]``.
+    """
+    return jnp.max(delta[:, None] + log_transition, axis=0)
+
+
+def maxplus_vecmat_sparse(
+    delta: Float[Array, " S"],
+    predecessors: Int[Array, "S B"],
+    log_prob: Float[Array, "S B"],
+) -> Float[Array, " S"]:
+    """Max-plus step with in-neighbour lists, O(S B) instead of O(S^2).
+
+    Args:
+        delta: best prefix log-score of each source state.
+        predecessors: ``predecessors[j, b]`` is the b-th possible source of destination ``j``.
+        log_prob: ``log_prob[j, b]`` = log p(s_t = j | s_{t-1} = predecessors[j, b]); padding
+            entries are ``-inf``.
+
+    Returns:
+        ``best[j] = max_b delta[predecessors[j, b]] + log_prob[j, b]``.
+    """
+    return jnp.max(delta[predecessors] + log_prob, axis=1)
+
+
+def maxplus_argmax(
+    delta: Float[Array, " S"], log_transition: Float[Array, "S S"]
+) -> Int[Array, " S"]:
+    """Dense Viterbi back-pointers: int32 ``argmax_i delta[i] + log_transition[i, j]``."""
+    return jnp.argmax(delta[:, None] + log_transition, axis=0).astype(jnp.int32)
+
+
+def maxplus_matmul(
+    a: Float[Array, "*batch I J"], b: Float[Array, "*batch J K"]
+) -> Float[Array, "*batch I K"]:
+    """Max-plus matrix product ``C[..., i, k] = max_j a[..., i, j] + b[..., j, k]``.
+
+    The broadcast sum is a producer of the reduction, which XLA fuses, so the (I, J, K) cube is
+    not stored; the work is O(I J K) per product.
+    """
+    return jnp.max(a[..., :, :, None] + b[..., None, :, :], axis=-2)
