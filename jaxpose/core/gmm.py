@@ -220,12 +220,6 @@ def _check_var_floor(var_floor: Scalar) -> Array:
     return jnp.asarray(var_floor, dtype=jnp.result_type(float))
 
 
-def _check_positive_entries(name: str, x: Array) -> None:
-    values = host_values(x)
-    if values is not None and not np.all(values > 0):
-        raise ValueError(f"{name}: expected positive values")
-
-
 # --------------------------------------------------------------------------------------------
 # Kernels shared by the public functions (and by jaxpose.core.gmm_fit).
 
@@ -540,14 +534,12 @@ def kl_diag(
     dims: dict[str, int] = {}
     spec = (..., "d")
     mean_f = check_array("mean_f", mean_f, spec, dims=dims)
-    var_f = check_array("var_f", var_f, spec, dims=dims)
+    var_f = check_array("var_f", var_f, spec, dims=dims, positive=True)
     mean_g = check_array("mean_g", mean_g, spec, dims=dims)
-    var_g = check_array("var_g", var_g, spec, dims=dims)
+    var_g = check_array("var_g", var_g, spec, dims=dims, positive=True)
     shapes = {a.shape for a in (mean_f, var_f, mean_g, var_g)}
     if len(shapes) != 1:
         raise ValueError(f"mean_f, var_f, mean_g, var_g: expected one common shape, got {shapes}")
-    _check_positive_entries("var_f", var_f)
-    _check_positive_entries("var_g", var_g)
     return _kl_diag_jit(mean_f, var_f, mean_g, var_g)
 
 
