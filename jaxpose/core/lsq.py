@@ -1,9 +1,10 @@
 """Batched multi-start nonlinear least squares on optimistix, with box bounds and early exit.
 
-Solves ``min_theta 0.5 * ||r(theta, args)||^2`` from ``M`` starting points at once. The steps are
-optimistix's Gauss-Newton-family solvers (``LevenbergMarquardt``, ``GaussNewton``, ``Dogleg``,
-``IndirectLevenbergMarquardt``); this module owns the batching over starts, the box bounds, the
-stopping rules and the result handling. Users:
+Solves ``min_theta 0.5 * ||r(theta, args)||^2`` from ``M`` starting points at once. Unbounded
+steps are optimistix's Gauss-Newton-family solvers (``LevenbergMarquardt``, ``GaussNewton``,
+``Dogleg``, ``IndirectLevenbergMarquardt``); bounded steps are this module's projected
+trust-region Levenberg-Marquardt (below). This module owns the batching over starts, the box
+bounds, the stopping rules and the result handling. Users:
 
 * planar template registration, paper 003 section 4.2.2 eq. 7 / section 5.3.2: the rigid motion
   ``(R, tau)`` of a template, ``tau`` initialised at a segment centroid and 25 rotations uniformly
@@ -24,7 +25,8 @@ a poor local minimum or a flat valley also take long. This module therefore runs
 optimistix ``init``/``step``/``terminate`` protocol in its own batched loop and stops a start
 when (documented rule, see :class:`EarlyExit`):
 
-1. optimistix's Cauchy criterion holds (``status == CONVERGED``), or
+1. optimistix's Cauchy criterion holds (``status == CONVERGED``; bounded: its counterpart
+   below), or
 2. its cost has not decreased by more than a factor ``(1 - rtol)`` for ``patience`` consecutive
    steps (the cost stopped decreasing, cf. scipy's ``ftol``; ``CONVERGED``), or
 3. after ``min_steps`` steps, the best start (lowest cost) has converged and this start's cost
@@ -37,32 +39,37 @@ when (documented rule, see :class:`EarlyExit`):
 
 The batch stops when every start has stopped.
 
-Box bounds (paper 002 eq. 7). optimistix 0.1.0 has no bounded least squares, so bounds are two
-optimistix solves per start:
+Box bounds (paper 002 eq. 7). optimistix 0.1.0 has no bounded least squares, so bounded
+problems take jaxpose's own projected trust-region Levenberg-Marquardt steps (in the same batched
+loop with the same stopping rules), working on ``theta`` directly from the start:
 
-* phase 1, smooth reparametrisation with the chosen solver and loosened tolerances
-  (``sqrt(rtol)``, ``sqrt(atol)``): ``theta = lo + (hi - lo) * sigmoid(z)`` for components bounded
-  on both sides, ``theta = lo + softplus(z)`` (lower only), ``theta = hi - softplus(z)`` (upper
-  only), ``theta = z`` (unbounded); ``z`` is unconstrained. The map is monotone with a non-zero
-  derivative everywhere, so it has no spurious stationary points (a periodic ``sin`` map makes
-  every corner of the box one), but it reaches a bound only as ``z -> +-inf``: solutions on a
-  bound are approached ever more slowly. Phase 1 only has to find the basin and the active set;
-* phase 2, active-set polish with optimistix's ``Dogleg`` (SVD linear solver) at the full
-  tolerances: from the phase-1 point, solve for ``y`` with ``theta = clip(y, lo, hi)``. A
-  component pushed past its bound is held exactly on it (its Jacobian column is zero: the reduced
-  Gauss-Newton problem of the free components, which SVD solves despite the zero column), the
-  free components converge at the unconstrained rate. Dogleg takes the full Gauss-Newton step
-  inside its unit initial trust region; a freshly started LM (damping 1) can stall at rounding
-  level here. Phase 2's result replaces phase 1's only if its cost is not higher.
+* active set: a component on a bound whose steepest-descent direction leaves the box is held
+  there; the step solves the damped Gauss-Newton system of the free components,
+  ``(J_F^T J_F + mu I) p = -J_F^T r``, with ``mu`` chosen so that ``|p|`` fits a trust-region
+  radius (Moré 1978, the method of MINPACK's ``lmder``), by Cholesky of the ``P x P`` normal
+  equations (unrolled into vector operations for small ``P``, see :func:`_cholesky`);
+* the step is truncated at the first bound an interior component meets, which puts that
+  component exactly on the bound; components already on a bound are projected onto it. So at
+  most one more component reaches a bound per step: a long Gauss-Newton step cannot jump to a
+  corner of the box, which for far inverse-kinematics targets is often a spurious constrained
+  minimum;
+* acceptance and radius as scipy's ``trf``: accept a step that lowers the cost; shrink the radius
+  to a quarter of the step when the gain ratio (actual / Gauss-Newton-predicted decrease) is
+  below 0.25, double it when above 0.75 with the step on the radius (Nocedal & Wright 2006,
+  algorithm 4.1); the initial radius is ``|theta_0|`` (1 when zero), as scipy's;
+* stop (rule 1's counterpart): the untruncated step and the residual change are below
+  ``atol + rtol |.|`` in every component. A trial point with non-finite residuals or a failed
+  (non-finite) Cholesky is a rejected step, not ``FAILED``.
 
-Starts must lie inside the box (``ValueError`` otherwise); starts within ``1e-3`` of the interval
-of a bound are moved that far inside so that phase 1 can move them. Accuracy against
-``scipy.optimize.least_squares(bounds=...)`` (float64) in float32 (``tests/core/test_lsq.py``):
-active components exactly on their bound, free components within ``1e-4`` relative, cost within
-``1e-5`` relative on a curve fit; on reachable inverse-kinematics targets the residual norm is
-below ``1e-6`` (float32 rounding of link-length-1 coordinates is ~1e-7); on unreachable ones
-(stretched arm, a degenerate large-residual minimum where Gauss-Newton methods converge only
-linearly) the cost is within ``1e-4`` relative and the angles within ``1e-3`` rad.
+Starts must lie inside the box (``ValueError`` otherwise); starts on a bound are fine. Accuracy
+against ``scipy.optimize.least_squares(bounds=...)`` (float64) in float32
+(``tests/core/test_lsq.py``): active components exactly on their bound, free components within
+``1e-4`` relative, cost within ``1e-5`` relative on a curve fit; on reachable
+inverse-kinematics targets the residual norm is below ``1e-6`` (float32 rounding of
+link-length-1 coordinates is ~1e-7); on unreachable ones (stretched arm, a degenerate
+large-residual minimum where Gauss-Newton methods converge only linearly and float32 resolves
+the cost to ~1e-7 relative) the cost is within ``1e-4`` relative and the angles within
+``1e-3`` rad.
 
 Gradients. ``best_value`` and ``best_cost`` are differentiable with respect to ``args`` (and
 ``lower`` / ``upper``) by the implicit function theorem through optimistix's
@@ -134,9 +141,11 @@ LINEAR_SOLVERS: dict[str, Callable[[], lx.AbstractLinearSolver]] = {
 """Linear solvers for the (damped) Gauss-Newton step: ``"qr"`` factorises the Jacobian (robust,
 the optimistix default for LM); ``"cholesky"`` solves the normal equations ``J^T J`` (squares the
 condition number; much faster for tall Jacobians with few parameters, e.g. image registration);
-``"svd"`` takes the pseudo-inverse (rank-deficient Jacobians; used by the bound polish)."""
+``"svd"`` takes the pseudo-inverse (rank-deficient Jacobians)."""
 
-_START_INSET = 1e-3  # fraction of the interval by which starts on a bound are moved inside
+_LM_PAR_ITERATIONS = 3  # Newton iterations for the Levenberg-Marquardt parameter per step
+_MU_MIN = 1e-5  # smallest Levenberg-Marquardt parameter / max diag(J^T J) (float32 rounding)
+_UNROLL_MAX = 16  # largest P whose Cholesky is unrolled into scalar operations
 
 
 class EarlyExit(NamedTuple):
@@ -164,8 +173,8 @@ class MultiStartResult(NamedTuple):
     Attributes:
         value: ``(M, P)`` final parameters of each start (inside the bounds).
         cost: ``(M,)`` ``0.5 * sum(r ** 2)`` at ``value`` (scipy's ``cost`` convention).
-        num_steps: ``(M,)`` optimistix steps taken (both phases when bounded; the first step
-            of each phase only evaluates the start).
+        num_steps: ``(M,)`` steps taken (unbounded: optimistix steps, the first of which only
+            evaluates the start; bounded: trial steps, accepted or rejected).
         success: ``(M,)`` whether the start converged (``status == CONVERGED``).
         status: ``(M,)`` one of ``CONVERGED``, ``DOMINATED``, ``MAX_STEPS``, ``FAILED``.
         best_index: index of the start with the lowest cost.
@@ -198,8 +207,8 @@ class _Config(eqx.Module):
         return SOLVERS[self.solver](rtol=self.rtol, atol=self.atol, linear_solver=linear)
 
 
-class _Phase(NamedTuple):
-    """Outcome of one batched optimistix run: ``y`` in the phase's own parametrisation."""
+class _Outcome(NamedTuple):
+    """Per-start result of one batched run."""
 
     y: Float[Array, "M P"]
     cost: Float[Array, " M"]
@@ -217,11 +226,10 @@ def _where(mask: Bool[Array, " M"], new: PyTree, old: PyTree) -> PyTree:
     return jax.tree_util.tree_map(pick, new, old)
 
 
-def _run_phase(fn, y0, args, cfg: _Config, status0: Int[Array, " M"]) -> _Phase:
-    """Run the solver from every row of ``y0`` in one batched loop with the stopping rules.
+def _optimistix_stepper(fn, y0, args, cfg: _Config):
+    """optimistix's ``init`` / ``step`` / ``terminate`` as ``(state0, step_one)`` for :func:`_run`.
 
-    ``fn(y, args) -> (residual, None)``. Rows whose ``status0`` is not ``_RUNNING`` are left
-    alone (their cost is reported as ``inf``).
+    ``fn(y, args) -> (residual, None)``; ``state0`` holds the array leaves of every start's state.
     """
     solver = cfg.make_solver()
     tags: frozenset[object] = frozenset()
@@ -238,21 +246,31 @@ def _run_phase(fn, y0, args, cfg: _Config, status0: Int[Array, " M"]) -> _Phase:
         cost = 0.5 * jnp.sum(state_new.f_info.residual**2)
         return y_new, eqx.filter(state_new, eqx.is_array), terminate, ok, cost
 
-    step_all = eqx.filter_vmap(step_one)
+    return dynamic0, step_one
+
+
+def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
+    """Step every row of ``y0`` in one batched loop until the stopping rules stop it.
+
+    ``step_one(y, state) -> (y_new, state_new, terminate, ok, cost_new)`` advances one start
+    (``cost_new`` at the last accepted point); it is vmapped over the starts.
+    """
+    step_all = jax.vmap(step_one)
     rule = cfg.early_exit
     num = y0.shape[0]
     inf = jnp.full((num,), jnp.inf, y0.dtype)
-    carry0 = (jnp.array(0), y0, dynamic0, status0, jnp.zeros((num,), jnp.int32), inf, inf,
-              jnp.zeros((num,), jnp.int32))
+    zeros = jnp.zeros((num,), jnp.int32)
+    carry0 = (jnp.array(0), y0, state0, jnp.full((num,), _RUNNING, jnp.int32), zeros, inf, inf,
+              zeros)
 
     def cond(carry):
         k, _, _, status, *_ = carry
         return (k < cfg.max_steps) & jnp.any(status == _RUNNING)
 
     def body(carry):
-        k, y, dynamic, status, steps, cost, ref, stall = carry
+        k, y, state, status, steps, cost, ref, stall = carry
         running = status == _RUNNING
-        y_new, dyn_new, terminate, ok, cost_new = step_all(y, dynamic)
+        y_new, state_new, terminate, ok, cost_new = step_all(y, state)
         cost_new = jnp.where(jnp.isfinite(cost_new), cost_new, jnp.inf)
         improved = cost_new < ref * (1 - cfg.rtol)
         stall_new = jnp.where(improved, 0, stall + 1)
@@ -266,7 +284,7 @@ def _run_phase(fn, y0, args, cfg: _Config, status0: Int[Array, " M"]) -> _Phase:
             jnp.where(converged, CONVERGED,
                       jnp.where(steps_new >= cfg.max_steps, MAX_STEPS, _RUNNING)))
         keep = running & ok
-        y, dynamic, cost = _where(keep, (y_new, dyn_new, cost_new), (y, dynamic, cost))
+        y, state, cost = _where(keep, (y_new, state_new, cost_new), (y, state, cost))
         status, steps, ref, stall = _where(
             running, (status_new, steps_new, ref_new, stall_new), (status, steps, ref, stall))
         if rule is not None:
@@ -278,11 +296,150 @@ def _run_phase(fn, y0, args, cfg: _Config, status0: Int[Array, " M"]) -> _Phase:
                 & (cost > (1 + rule.margin) * cost[best])
             )
             status = jnp.where(dominated, DOMINATED, status)
-        return k + 1, y, dynamic, status, steps, cost, ref, stall
+        return k + 1, y, state, status, steps, cost, ref, stall
 
     _, y, _, status, steps, cost, _, _ = jax.lax.while_loop(cond, body, carry0)
     status = jnp.where(status == _RUNNING, MAX_STEPS, status)
-    return _Phase(y, cost, steps, status)
+    return _Outcome(y, cost, steps, status)
+
+
+def _cholesky(a: Float[Array, "P P"]) -> Float[Array, "P P"]:
+    """Lower Cholesky factor ``L`` of a symmetric positive definite ``a = L L^T``.
+
+    For ``P <= _UNROLL_MAX`` it is unrolled over the static ``P`` into scalar operations (as
+    are the triangular solves below): under ``vmap`` each becomes one vector operation over the
+    batch, which for the handful of parameters of a bounded problem is much faster than
+    per-matrix LAPACK calls (measured on one CPU core for 4,000 systems: ~30x at ``P = 3``,
+    ~5x at ``P = 16``). The ``O(P^3)`` traced operations make larger ``P`` use LAPACK. An
+    indefinite ``a`` gives non-finite entries.
+    """
+    p = a.shape[0]
+    if p > _UNROLL_MAX:
+        return jnp.linalg.cholesky(a)
+    low: dict[tuple[int, int], Array] = {}
+    for j in range(p):
+        low[j, j] = jnp.sqrt(a[j, j] - sum(low[j, k] ** 2 for k in range(j)))
+        for i in range(j + 1, p):
+            low[i, j] = (a[i, j] - sum(low[i, k] * low[j, k] for k in range(j))) / low[j, j]
+    zero = jnp.zeros((), a.dtype)
+    return jnp.stack([jnp.stack([low.get((i, j), zero) for j in range(p)]) for i in range(p)])
+
+
+def _solve_lower(low: Float[Array, "P P"], b: Float[Array, " P"]) -> Float[Array, " P"]:
+    """``L^-1 b`` by forward substitution (unrolled like :func:`_cholesky`)."""
+    p = b.shape[0]
+    if p > _UNROLL_MAX:
+        return jax.scipy.linalg.solve_triangular(low, b, lower=True)
+    y: list[Array] = []
+    for i in range(p):
+        y.append((b[i] - sum(low[i, k] * y[k] for k in range(i))) / low[i, i])
+    return jnp.stack(y)
+
+
+def _solve_upper(low: Float[Array, "P P"], y: Float[Array, " P"]) -> Float[Array, " P"]:
+    """``L^-T y`` by back substitution (unrolled like :func:`_cholesky`)."""
+    p = y.shape[0]
+    if p > _UNROLL_MAX:
+        return jax.scipy.linalg.solve_triangular(low, y, lower=True, trans=1)
+    x: list[Array] = [jnp.zeros((), y.dtype)] * p
+    for i in reversed(range(p)):
+        x[i] = (y[i] - sum(low[k, i] * x[k] for k in range(i + 1, p))) / low[i, i]
+    return jnp.stack(x)
+
+
+def _trust_region_step(hess, grad, free, radius, mu, mu_min):
+    """Levenberg-Marquardt step ``-(H + mu I)^-1 g`` on the free components with ``mu`` such
+    that the step length is about ``radius`` (Moré 1978, MINPACK ``lmpar``; Moré & Sorensen
+    1983 eq. 4.7 Newton iteration on ``1 / radius - 1 / |p(mu)|``, warm started at the previous
+    ``mu``), and at least ``mu_min``; a step still longer than ``radius`` after
+    ``_LM_PAR_ITERATIONS`` iterations is scaled back onto it. Returns ``(step, mu)``.
+    """
+    both = free[:, None] & free[None, :]
+    eye = jnp.eye(grad.shape[0], dtype=bool)
+    rhs = jnp.where(free, -grad, 0.0)
+
+    def solve(mu):
+        a = jnp.where(both, hess, 0.0) + jnp.where(eye, jnp.where(free, mu, 1.0), 0.0)
+        low = _cholesky(a)
+        return _solve_upper(low, _solve_lower(low, rhs)), low
+
+    for _ in range(_LM_PAR_ITERATIONS):
+        step, low = solve(mu)
+        length = jnp.linalg.norm(step)
+        q = _solve_lower(low, step)
+        mu = jnp.maximum(mu + (length / radius - 1) * length**2 / (q @ q), mu_min)
+    step, _ = solve(mu)
+    length = jnp.linalg.norm(step)
+    return step * jnp.minimum(1.0, radius / length), mu
+
+
+class _LMState(NamedTuple):
+    """Per-start state of the bounded trust-region Levenberg-Marquardt iteration."""
+
+    residual: Float[Array, " N"]  # r(theta) at the current point
+    jac: Float[Array, "N P"]  # dr/dtheta at the current point
+    radius: Float[Array, ""]  # trust-region radius (Euclidean, parameter units)
+    mu: Float[Array, ""]  # last Levenberg-Marquardt parameter (warm start)
+
+
+def _residual_and_jacobian(fn, theta, args):
+    """``(r(theta), dr/dtheta)`` in one pass; forward mode unless residuals are fewer."""
+    num_residuals = jax.eval_shape(fn, theta, args).shape[0]
+    jac_fn = jax.jacfwd if theta.shape[0] <= num_residuals else jax.jacrev
+
+    def both(t):
+        r = fn(t, args)
+        return r, r
+
+    jac, r = jac_fn(both, has_aux=True)(theta)
+    return r, jac
+
+
+def _bounded_lm_stepper(fn, y0, args, lower, upper, cfg: _Config):
+    """Bounded trust-region Levenberg-Marquardt as ``(state0, step_one)`` for :func:`_run`."""
+    r0, jac0 = jax.vmap(lambda y: _residual_and_jacobian(fn, y, args))(y0)
+    norm0 = jnp.linalg.norm(y0, axis=1)
+    state0 = _LMState(r0, jac0, jnp.where(norm0 > 0, norm0, 1.0), jnp.zeros_like(norm0))
+
+    def step_one(theta, state: _LMState):
+        r, jac, radius, mu = state
+        grad = jac.T @ r
+        hess = jac.T @ jac
+        # Active set: on a bound with the steepest descent direction leaving the box.
+        free = ~(((theta <= lower) & (grad > 0)) | ((theta >= upper) & (grad < 0)))
+        mu_min = _MU_MIN * jnp.max(jnp.diag(hess)) + jnp.finfo(theta.dtype).tiny
+        delta, mu_new = _trust_region_step(hess, grad, free, radius, mu, mu_min)
+        # Truncate the step at the first bound that an interior component meets and put that
+        # component exactly on it (one more active candidate per step); components already on
+        # a bound are projected back onto it.
+        inside = (theta > lower) & (theta < upper)
+        room = jnp.where(delta > 0, upper - theta, lower - theta) / delta
+        room = jnp.where(inside & (delta != 0), room, jnp.inf)
+        fraction = jnp.minimum(1.0, jnp.min(room))
+        hit = room <= fraction
+        trial = jnp.where(hit, jnp.where(delta > 0, upper, lower),
+                          jnp.clip(theta + fraction * delta, lower, upper))
+        step = trial - theta
+        r_trial, jac_trial = _residual_and_jacobian(fn, trial, args)
+        cost, cost_trial = 0.5 * r @ r, 0.5 * r_trial @ r_trial
+        js = jac @ step
+        predicted = -(grad @ step + 0.5 * js @ js)  # decrease of the Gauss-Newton model
+        gain = (cost - cost_trial) / predicted
+        accept = (predicted > 0) & (cost_trial < cost)  # False for a non-finite trial
+        # Radius update of scipy's trf (Nocedal & Wright 2006, algorithm 4.1).
+        length = jnp.linalg.norm(step)
+        radius_new = jnp.where(
+            ~accept | (gain < 0.25), 0.25 * length,
+            jnp.where((gain > 0.75) & (length >= 0.95 * radius), 2.0 * radius, radius))
+        small = (jnp.all(jnp.abs(delta) <= cfg.atol + cfg.rtol * jnp.abs(theta))
+                 & jnp.all(jnp.abs(r_trial - r) <= cfg.atol + cfg.rtol * jnp.abs(r)))
+        theta_new, r_new, jac_new, cost_new = jax.tree_util.tree_map(
+            lambda n, o: jnp.where(accept, n, o), (trial, r_trial, jac_trial, cost_trial),
+            (theta, r, jac, cost))
+        state_new = _LMState(r_new, jac_new, radius_new, mu_new)
+        return theta_new, state_new, small, jnp.isfinite(cost_new), cost_new
+
+    return state0, step_one
 
 
 def _safe_bounds(lower, upper):
@@ -293,56 +450,18 @@ def _safe_bounds(lower, upper):
     return has_lo, has_hi, lo, hi
 
 
-def _to_box(z, lower, upper):
-    """Phase-1 map from unconstrained ``z`` to ``theta`` strictly inside the box."""
-    has_lo, has_hi, lo, hi = _safe_bounds(lower, upper)
-    both = lo + (hi - lo) * jax.nn.sigmoid(z)
-    bump = jax.nn.softplus(z)
-    return jnp.where(has_lo & has_hi, both,
-                     jnp.where(has_lo, lo + bump, jnp.where(has_hi, hi - bump, z)))
-
-
-def _from_box(theta, lower, upper):
-    """Inverse of :func:`_to_box`, after moving points within ``_START_INSET`` of a bound."""
-    has_lo, has_hi, lo, hi = _safe_bounds(lower, upper)
-    u = jnp.clip((theta - lo) / (hi - lo), _START_INSET, 1 - _START_INSET)
-    gap = jnp.maximum(jnp.where(has_lo, theta - lo, hi - theta), _START_INSET)
-    return jnp.where(has_lo & has_hi, jnp.log(u) - jnp.log1p(-u),
-                     jnp.where(has_lo | has_hi, gap + jnp.log(-jnp.expm1(-gap)), theta))
-
-
 def _cost(fn, theta, args):
     return 0.5 * jnp.sum(fn(theta, args) ** 2)
 
 
 def _solve_all(fn, starts, args, lower, upper, cfg: _Config):
-    """All phases for all starts; returns per-start values, costs, steps and statuses."""
-    running = jnp.full(starts.shape[:1], _RUNNING, jnp.int32)
+    """Every start to its stop; returns per-start values, costs, steps and statuses."""
     if lower is None:
-        direct = _run_phase(lambda y, a: (fn(y, a), None), starts, args, cfg, running)
-        return direct.y, direct.cost, direct.num_steps, direct.status
-
-    def phase1_fn(z, a):
-        return fn(_to_box(z, lower, upper), a), None
-
-    def phase2_fn(y, a):
-        return fn(jnp.clip(y, lower, upper), a), None
-
-    loose = eqx.tree_at(lambda c: (c.rtol, c.atol), cfg, (cfg.rtol**0.5, cfg.atol**0.5))
-    smooth = _run_phase(phase1_fn, _from_box(starts, lower, upper), args, loose, running)
-    theta1 = _to_box(smooth.y, lower, upper)
-    worth_polishing = (smooth.status == CONVERGED) | (smooth.status == MAX_STEPS)
-    # Dogleg takes full Gauss-Newton steps inside its (initially unit) trust region; a freshly
-    # started LM would damp them with lambda = 1 and can stall at rounding level. SVD copes with
-    # the zero Jacobian columns of clipped components.
-    strict = eqx.tree_at(lambda c: (c.solver, c.linear_solver), cfg, ("dogleg", "svd"))
-    polish = _run_phase(phase2_fn, theta1, args, strict,
-                        jnp.where(worth_polishing, _RUNNING, smooth.status))
-    take = worth_polishing & (polish.cost <= smooth.cost)
-    value = jnp.where(take[:, None], jnp.clip(polish.y, lower, upper), theta1)
-    cost = jnp.where(take, polish.cost, smooth.cost)
-    status = jnp.where(take, polish.status, smooth.status)
-    return value, cost, smooth.num_steps + polish.num_steps, status
+        state0, step_one = _optimistix_stepper(lambda y, a: (fn(y, a), None), starts, args, cfg)
+    else:
+        state0, step_one = _bounded_lm_stepper(fn, starts, args, lower, upper, cfg)
+    out = _run(step_one, starts, state0, cfg)
+    return out.y, out.cost, out.num_steps, out.status
 
 
 class _Aux(NamedTuple):
@@ -452,15 +571,17 @@ def multistart_least_squares(
         starts: ``(M, P)`` starting points, inside the bounds when bounds are given.
         args: pytree passed to ``residual_fn``.
         solver: one of :data:`SOLVERS` (``"lm"``, ``"gauss_newton"``, ``"dogleg"``,
-            ``"indirect_lm"``).
+            ``"indirect_lm"``); with bounds only ``"lm"`` (the projected trust-region
+            Levenberg-Marquardt of the module docstring).
         rtol, atol: optimistix's Cauchy tolerances (> 0), also the relative cost decrease that
             counts as progress for ``early_exit.patience``. The defaults suit float32.
-        max_steps: step budget per start and phase (>= 1).
+        max_steps: step budget per start (>= 1).
         lower, upper: ``(P,)`` (or scalar) box bounds, ``-inf`` / ``inf`` where unbounded;
             give both or neither (use ``-inf`` / ``inf`` for a one-sided box).
         early_exit: stopping rules 2-3 (module docstring), or ``None`` to stop starts only by
             optimistix's criterion and ``max_steps``.
-        linear_solver: one of :data:`LINEAR_SOLVERS` (``"qr"`` or ``"cholesky"``).
+        linear_solver: one of :data:`LINEAR_SOLVERS` for unbounded problems; bounded steps
+            always solve the ``P x P`` normal equations by Cholesky.
 
     Returns:
         A :class:`MultiStartResult`.
@@ -468,7 +589,8 @@ def multistart_least_squares(
     Raises:
         ValueError: naming the argument, for a non-callable ``residual_fn``, ``starts`` not
             ``(M, P)`` or not finite, an unknown ``solver``, non-positive ``rtol`` / ``atol``,
-            ``max_steps < 1``, bounds of the wrong shape, NaN or with ``lower >= upper``, starts
+            ``max_steps < 1``, bounds with a ``solver`` other than ``"lm"``, bounds of the wrong
+            shape, NaN or with ``lower >= upper``, starts
             outside the bounds, residuals that are NaN/inf at a start, or bad ``early_exit``.
     """
     if not callable(residual_fn):
@@ -491,6 +613,9 @@ def multistart_least_squares(
     if (lower is None) != (upper is None):
         raise ValueError("lower, upper: give both bounds or neither (use -inf / inf)")
     if lower is not None:
+        if solver != "lm":
+            raise ValueError(f"solver: bounds take projected Levenberg-Marquardt steps; use "
+                             f"solver='lm', got {solver!r}")
         num_params = starts.shape[1]
         lower = _check_bound("lower", lower, num_params, starts.dtype)
         upper = _check_bound("upper", upper, num_params, starts.dtype)

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, lsq_linear
 
 from jaxpose.core.lsq import (
     CONVERGED,
@@ -121,13 +121,48 @@ def test_bounded_solution_strictly_inside_and_one_sided():
     np.testing.assert_allclose(res.best_value, ref.x, rtol=2e-4, atol=2e-4)
 
 
+def test_bounded_start_on_the_active_bound():
+    t, y = _decay_data()
+    lower, upper = np.array([0.0, 0.0, -5.0]), np.array([10.0, 1.0, 5.0])
+    starts = np.array([[1.0, 1.0, 0.0], [10.0, 0.0, -5.0]])  # on the active bound; a corner
+    res = multistart_least_squares(decay, starts, _f32(t, y), lower=lower, upper=upper)
+    ref = least_squares(decay_np, [1.0, 0.5, 0.0], args=(t, y), bounds=(lower, upper), **TIGHT)
+    assert float(res.value[0, 1]) == 1.0
+    np.testing.assert_allclose(res.value[0], ref.x, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(res.cost[0], ref.cost, rtol=1e-5)
+
+
+def linear(theta, data):
+    a, b = data
+    return a @ theta - b
+
+
+@pytest.mark.parametrize("num_params", [8, 20])  # unrolled Cholesky; LAPACK above 16
+def test_bounded_linear_least_squares_matches_lsq_linear(num_params):
+    rng = np.random.default_rng(num_params)
+    a, b = rng.standard_normal((30, num_params)), 2 * rng.standard_normal(30)
+    lower, upper = np.full(num_params, -0.3), np.full(num_params, 0.3)
+    ref = lsq_linear(a, b, bounds=(lower, upper), tol=1e-12)
+    res = multistart_least_squares(linear, np.zeros((1, num_params)), _f32(a, b), lower=lower,
+                                   upper=upper)
+    active = np.isclose(ref.x, lower) | np.isclose(ref.x, upper)
+    assert 0 < active.sum() < num_params
+    value = np.asarray(res.best_value)
+    np.testing.assert_array_equal(value[active], ref.x[active].astype(np.float32))
+    np.testing.assert_allclose(value, ref.x, atol=1e-5)
+    np.testing.assert_allclose(res.best_cost, ref.cost, rtol=1e-5)
+    assert bool(res.success[0])
+
+
 def _arm_scipy(target):
     sols = [least_squares(arm, s, args=(target, np), bounds=(JOINT_LO, JOINT_HI), **TIGHT)
             for s in ARM_STARTS]
     return min(sols, key=lambda r: r.cost)
 
 
-@pytest.mark.parametrize("target", [(1.2, 1.4), (-0.4, 1.1), (-2.5, -1.2)])
+# (-2.63, 0.11): far behind the base; a long Gauss-Newton step from the first start, projected
+# onto the box, lands on a corner that is a spurious constrained minimum.
+@pytest.mark.parametrize("target", [(1.2, 1.4), (-0.4, 1.1), (-2.5, -1.2), (-2.63, 0.11)])
 def test_three_link_planar_ik_with_joint_limits(target):
     target = np.array(target)
     res = multistart_least_squares(arm, ARM_STARTS, jnp.asarray(target, jnp.float32),
@@ -255,6 +290,7 @@ def nan_residual(p, args):
         ({"lower": np.zeros(2), "upper": np.ones(2)}, "lower"),
         ({"lower": np.full(3, 2.0), "upper": np.full(3, 5.0)}, "starts: rows"),
         ({"lower": np.full(3, np.nan), "upper": np.ones(3)}, "lower"),
+        ({"lower": np.full(3, -9.0), "upper": np.full(3, 9.0), "solver": "dogleg"}, "solver"),
         ({"early_exit": EarlyExit(patience=0)}, "patience"),
         ({"early_exit": EarlyExit(margin=-1.0)}, "margin"),
         ({"residual_fn": "decay"}, "residual_fn"),
