@@ -11,20 +11,50 @@ Kernels:
     maxplus_vecmat_sparse  the same with each destination's B possible sources listed, O(S B).
     maxplus_argmax         source[j] = argmax_i delta[i] + log_A[i, j]  (dense back-pointers).
     maxplus_matmul         C[i, k] = max_j A[i, j] + B[j, k].
+    first_argmax           ``jnp.argmax`` (first maximum) as two vectorised reductions.
 
 The value and the argmax are separate kernels on purpose: on XLA:CPU a plain max-reduction over
 the source axis is vectorised while the (value, index) reduction behind ``jnp.argmax`` is not,
-and measured ~20x slower for S = 311. The sequential decoder therefore runs max-only steps and
-recovers back-pointers along the decoded path alone. Ties are broken towards the lowest source
-index (``jnp.argmax`` returns the first maximum).
+and measured ~20x slower for S = 311; an argmax costs at least a max plus a second pass. The
+sequential decoder therefore runs max-only steps and recovers back-pointers along the decoded
+path alone. Ties are broken towards the lowest source index (``jnp.argmax`` returns the first
+maximum). Reductions are folded into 8 partial results first (``_fold``) so that XLA:CPU can
+overlap them; the dense kernels are fastest when the reduced size is a multiple of 8.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+from jax import lax
 from jaxtyping import Array, Float, Int
 
-__all__ = ["maxplus_vecmat", "maxplus_vecmat_sparse", "maxplus_argmax", "maxplus_matmul"]
+__all__ = [
+    "maxplus_vecmat",
+    "maxplus_vecmat_sparse",
+    "maxplus_argmax",
+    "maxplus_matmul",
+    "first_argmax",
+]
+
+_FOLDS = 3  # halvings of a reduced axis before its reduction (8 partial results)
+
+
+def _fold(x: Array, combine, axis: int) -> Array:
+    """Halve ``axis`` with ``combine(first half, second half)`` while even, at most 3 times.
+
+    The fold is elementwise and fuses into the reduction that follows, which then combines 8
+    independent partial results per step: XLA:CPU otherwise emits one serial chain of vector
+    maxes (or mins) per output vector, bound by the instruction latency. Measured on CPU: the
+    dense step ~1.7x faster for S = 312 and ~3x for S = 48. Max and min are exact, so the
+    result equals the plain reduction.
+    """
+    for _ in range(_FOLDS):
+        half, odd = divmod(x.shape[axis], 2)
+        if odd:
+            break
+        x = combine(lax.slice_in_dim(x, 0, half, axis=axis),
+                    lax.slice_in_dim(x, half, 2 * half, axis=axis))
+    return x
 
 
 def maxplus_vecmat(
@@ -39,7 +69,7 @@ def maxplus_vecmat(
     Returns:
         ``best[j] = max_i delta[i] + log_transition[i, j]``.
     """
-    return jnp.max(delta[:, None] + log_transition, axis=0)
+    return jnp.max(_fold(delta[:, None] + log_transition, jnp.maximum, 0), axis=0)
 
 
 def maxplus_vecmat_sparse(
@@ -61,11 +91,28 @@ def maxplus_vecmat_sparse(
     return jnp.max(delta[predecessors] + log_prob, axis=1)
 
 
+def first_argmax(x: Float[Array, "*shape"], axis: int = -1) -> Int[Array, "*rest"]:
+    """int32 index of the first maximum of ``x`` along ``axis`` (= ``jnp.argmax``, no NaN).
+
+    Computed as a max-reduction followed by a min-reduction over the indices that attain it,
+    both through :func:`_fold`: two reductions that XLA:CPU vectorises, where the single
+    (value, index) reduction behind ``jnp.argmax`` is scalar (measured ~2x faster on CPU in a
+    backtrack over 32 rows of 48). An all ``-inf`` slice gives 0, as ``jnp.argmax`` does.
+    """
+    axis = axis % x.ndim
+    best = jnp.max(_fold(x, jnp.maximum, axis), axis=axis, keepdims=True)
+    shape = [1] * x.ndim
+    shape[axis] = x.shape[axis]
+    index = jnp.arange(x.shape[axis], dtype=jnp.int32).reshape(shape)
+    candidates = jnp.where(x == best, index, x.shape[axis])
+    return jnp.min(_fold(candidates, jnp.minimum, axis), axis=axis)
+
+
 def maxplus_argmax(
     delta: Float[Array, " S"], log_transition: Float[Array, "S S"]
 ) -> Int[Array, " S"]:
     """Dense Viterbi back-pointers: int32 ``argmax_i delta[i] + log_transition[i, j]``."""
-    return jnp.argmax(delta[:, None] + log_transition, axis=0).astype(jnp.int32)
+    return first_argmax(delta[:, None] + log_transition, axis=0)
 
 
 def maxplus_matmul(

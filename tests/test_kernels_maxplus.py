@@ -3,6 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 from jaxpose.kernels.maxplus import (
+    first_argmax,
     maxplus_argmax,
     maxplus_matmul,
     maxplus_vecmat,
@@ -30,6 +31,38 @@ def test_vecmat_and_argmax_match_a_loop_over_sources():
     arg = maxplus_argmax(jnp.asarray(delta, jnp.float32), jnp.asarray(log_a, jnp.float32))
     assert arg.dtype == jnp.int32
     np.testing.assert_array_equal(arg, source)
+
+
+def test_folded_vecmat_and_argmax_match_a_loop_for_even_sizes():
+    """Source counts 48 (3 folds), 12 (2 folds, then 3) and 2 take the folded reductions."""
+    for seed, num_sources in [(20, 48), (22, 12), (24, 2)]:
+        delta, log_a = _random(seed, num_sources), _random(seed + 2, num_sources, 9)
+        log_a[-1] = 0.0  # every destination has a finite source (the last one)
+        delta[0], delta[-1] = 0.5, 0.0
+        log_a[1:-1, :4] -= 10.0  # destinations 0-3: exact tie of sources 0 and last at -1
+        log_a[0, :4], log_a[-1, :4] = -1.5, -1.0
+        best = np.full(9, -np.inf)
+        source = np.zeros(9, int)
+        for i in range(num_sources):
+            better = delta[i] + log_a[i] > best
+            best = np.where(better, delta[i] + log_a[i], best)
+            source = np.where(better, i, source)
+        d32, a32 = jnp.asarray(delta, jnp.float32), jnp.asarray(log_a, jnp.float32)
+        np.testing.assert_allclose(maxplus_vecmat(d32, a32), best, rtol=1e-6)
+        np.testing.assert_array_equal(maxplus_argmax(d32, a32), np.argmax(d32[:, None] + a32, 0))
+
+
+def test_first_argmax_equals_jnp_argmax_with_ties_and_all_minus_inf():
+    x = np.round(np.random.default_rng(30).normal(size=(6, 16, 5)), 0)  # many exact ties
+    x[np.random.default_rng(31).random(x.shape) < 0.3] = -np.inf
+    x[2, :, 1] = -np.inf  # an all -inf slice along axis 1
+    x[4, 3, :] = -np.inf  # ... and along axis 2
+    x = jnp.asarray(x, jnp.float32)
+    for axis in (0, 1, 2, -1):
+        got = first_argmax(x, axis=axis)
+        assert got.dtype == jnp.int32
+        np.testing.assert_array_equal(got, jnp.argmax(x, axis=axis))
+    np.testing.assert_array_equal(first_argmax(x[0, :, 0]), jnp.argmax(x[0, :, 0]))
 
 
 def test_sparse_vecmat_equals_dense_with_padding():

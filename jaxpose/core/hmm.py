@@ -24,6 +24,9 @@ rounding flips near-ties. The sequential schedule stores these (T, S) scores rat
 (T, S) back-pointers and recomputes the back-pointer of the decoded state only, on the way
 back: a max-only step vectorises on XLA:CPU while the (value, index) reduction behind
 ``jnp.argmax`` does not (see ``jaxpose.kernels.maxplus``), which made it ~10x faster at S = 311.
+Dense states are padded with impossible ones to a multiple of 8, the size the folded max-plus
+kernel runs fastest on. The hypothesis sets are not tracked inside the loop either: they follow
+from the stored scores (a state survives iff its score is finite) in one 0/1 matrix product.
 
 Public API:
     Decoding            result NamedTuple (path, log_score, visited, visited_fraction).
@@ -57,6 +60,7 @@ from jaxpose._checks import (
     is_concrete,
 )
 from jaxpose.kernels.maxplus import (
+    first_argmax,
     maxplus_argmax,
     maxplus_matmul,
     maxplus_vecmat,
@@ -76,8 +80,8 @@ __all__ = [
 SCHEDULES = ("sequential", "associative")
 SMOOTHINGS = ("none", "add_one", "empty_state")
 PADDING = -1  # value of Decoding.path past the sequence length
-_STATE_MULTIPLE = 32  # dense sequential decoding pads S up to a multiple of this
-_UNROLL = 4  # unroll of the forward scan (measured ~1.5x faster than 1 on CPU for S = 311)
+_STATE_MULTIPLE = 8  # dense sequential decoding pads S up to a multiple of this
+_UNROLL = 4  # unroll of the forward scan (measured ~5-10% faster than 1 on CPU)
 
 
 class Decoding(NamedTuple):
@@ -184,8 +188,22 @@ def _best_source(
     if isinstance(transitions, SparseTransitions):
         sources = transitions.predecessors[state]
         scores = delta[sources] + transitions.log_prob[state]
-        return sources[jnp.argmax(scores)].astype(jnp.int32)
-    return jnp.argmax(delta + transitions[:, state]).astype(jnp.int32)
+        return sources[first_argmax(scores)]
+    return first_argmax(delta + transitions[:, state])
+
+
+def _hypotheses(survivors: Bool[Array, "T S"], transitions: Transitions) -> Bool[Array, "T S"]:
+    """Sec. 4.2.1: the states reachable with nonzero probability from each step's survivors.
+
+    ``reachable[t, s] = any_r survivors[t, r] & (log A(r, s) > -inf)``, computed for all steps
+    at once after the decoding loop; the dense case is a 0/1 matrix product (counts <= S are
+    exact in float32), which keeps this work out of the sequential loop.
+    """
+    if isinstance(transitions, SparseTransitions):
+        possible = transitions.log_prob > -jnp.inf
+        return jnp.any(survivors[:, transitions.predecessors] & possible, axis=-1)
+    possible = (transitions > -jnp.inf).astype(jnp.float32)
+    return survivors.astype(jnp.float32) @ possible > 0
 
 
 def _normalise(x: Float[Array, "*shape"], axis) -> tuple[Float[Array, "*shape"], Array]:
@@ -215,12 +233,15 @@ def _sequential(
     log_likelihood: Float[Array, "T S"],
     log_g: Float[Array, ""],
     length: Int[Array, ""],
-) -> tuple[Int[Array, " T"], Float[Array, ""], Bool[Array, "T-1 S"]]:
+) -> tuple[Int[Array, " T"], Float[Array, ""], Float[Array, "T-1 S"]]:
     """Forward max-only scan storing the pruned prefix scores, then an O(T S) backtrack.
 
     Back-pointers are not stored: on the way back the source of the decoded state at t is
     recomputed as argmax_r delta_{t-1}(r) + log A(r, s_t), from the same float values the forward
     max used, so the result is identical to a stored-back-pointer Viterbi.
+
+    Returns the path, its log-score and the pruned prefix scores of steps 0 .. T-2 (relative to
+    their best; ``-inf`` = pruned or impossible; frozen past ``length``).
     """
     num_steps = log_likelihood.shape[0]
     steps = jnp.arange(1, num_steps)
@@ -232,13 +253,13 @@ def _sequential(
         new, best = _prune(reached + lik, log_g)
         valid = t < length
         carry = jnp.where(valid, new, delta), jnp.where(valid, offset + best, offset)
-        return carry, (delta, valid & (reached > -jnp.inf))
+        return carry, delta
 
     first = _prune(log_initial + log_likelihood[0], log_g)
-    (last_delta, offset), (deltas, visited) = lax.scan(
+    (last_delta, offset), deltas = lax.scan(
         forward, first, (log_likelihood[1:], steps), unroll=_UNROLL
     )
-    last = jnp.argmax(last_delta).astype(jnp.int32)
+    last = first_argmax(last_delta)
 
     def backward(state, inputs):
         delta, t = inputs
@@ -246,7 +267,7 @@ def _sequential(
         return prev, prev
 
     _, earlier = lax.scan(backward, last, (deltas, steps), reverse=True)
-    return jnp.concatenate([earlier, last[None]]), offset + jnp.max(last_delta), visited
+    return jnp.concatenate([earlier, last[None]]), offset + jnp.max(last_delta), deltas
 
 
 def _maxplus_combine(early: tuple[Array, Array], late: tuple[Array, Array]):
@@ -263,7 +284,7 @@ def _associative(
     log_transition: Float[Array, "S S"],
     log_likelihood: Float[Array, "T S"],
     length: Int[Array, ""],
-) -> tuple[Int[Array, " T"], Float[Array, ""], Bool[Array, "T-1 S"]]:
+) -> tuple[Int[Array, " T"], Float[Array, ""], Float[Array, "T-1 S"]]:
     """Parallel-in-time max-sum: O(T S^3) work, O(S^3 log T) depth.
 
     Step t >= 1 is the max-plus matrix E_t(r, s) = log A(r, s) + log p(I_t | s) and step 0 the
@@ -271,6 +292,7 @@ def _associative(
     delta_{t+1}. Padding steps are the max-plus identity. Every matrix is carried as
     (M - max M, max M) for precision. Back-pointers for all t come from one vectorised argmax;
     the backtrack composes them with a second associative scan over the reversed steps.
+    Returns what :func:`_sequential` returns.
     """
     num_steps, num_states = log_likelihood.shape
     valid = jnp.arange(1, num_steps) < length
@@ -286,14 +308,12 @@ def _associative(
     pointers = jax.vmap(maxplus_argmax, in_axes=(0, None))(deltas[:-1], log_transition)
     states = jnp.arange(num_states, dtype=jnp.int32)
     pointers = jnp.where(valid[:, None], pointers, states)
-    reached = jnp.take_along_axis(deltas[:-1], pointers, axis=1) + log_transition[pointers, states]
-    visited = valid[:, None] & (reached > -jnp.inf)
 
     # maps[t][s] = state at t of the best path ending in s at T - 1 (suffix compositions)
     suffix = jnp.concatenate([pointers, states[None]])[::-1]
     maps = lax.associative_scan(lambda acc, step: jnp.take_along_axis(step, acc, -1), suffix)
-    last = jnp.argmax(deltas[-1]).astype(jnp.int32)
-    return maps[::-1, last], offsets[-1] + jnp.max(deltas[-1]), visited
+    last = first_argmax(deltas[-1])
+    return maps[::-1, last], offsets[-1] + jnp.max(deltas[-1]), deltas[:-1]
 
 
 def _pad_states(
@@ -303,8 +323,8 @@ def _pad_states(
 ) -> tuple[Array, Array, Array]:
     """Append impossible (-inf) states up to a multiple of ``_STATE_MULTIPLE``.
 
-    They are never reached, so paths and scores are unchanged; XLA:CPU vectorises the dense
-    max-plus step better on such sizes (measured ~1.2x at S = 311 -> 320).
+    They are never reached, so paths and scores are unchanged; the folded dense max-plus step
+    (``jaxpose.kernels.maxplus``) runs fastest on such sizes (measured ~2x at S = 46 -> 48).
     """
     pad = -log_initial.shape[0] % _STATE_MULTIPLE
     return (jnp.pad(log_initial, (0, pad), constant_values=-jnp.inf),
@@ -320,22 +340,20 @@ def _decode_one(
     length: Int[Array, ""],
     schedule: str,
 ) -> Decoding:
+    num_steps, num_states = log_likelihood.shape
     if schedule == "sequential":
-        num_states = log_initial.shape[0]
+        padded = (log_initial, transitions, log_likelihood)
         if not isinstance(transitions, SparseTransitions):
-            log_initial, transitions, log_likelihood = _pad_states(
-                log_initial, transitions, log_likelihood
-            )
-        path, log_score, visited = _sequential(
-            log_initial, transitions, log_likelihood, log_g, length
-        )
-        log_initial, visited = log_initial[:num_states], visited[:, :num_states]
+            padded = _pad_states(*padded)
+        path, log_score, deltas = _sequential(*padded, log_g, length)
     else:
         dense = (
             transitions.to_dense() if isinstance(transitions, SparseTransitions) else transitions
         )
-        path, log_score, visited = _associative(log_initial, dense, log_likelihood, length)
-    visited = jnp.concatenate([(log_initial > -jnp.inf)[None], visited])
+        path, log_score, deltas = _associative(log_initial, dense, log_likelihood, length)
+    survivors = deltas[:, :num_states] > -jnp.inf
+    reached = (jnp.arange(1, num_steps) < length)[:, None] & _hypotheses(survivors, transitions)
+    visited = jnp.concatenate([(log_initial > -jnp.inf)[None], reached])
     path = jnp.where(jnp.arange(path.shape[0]) < length, path, PADDING)
     fraction = jnp.sum(visited) / (length * visited.shape[1])
     return Decoding(path, log_score, visited, fraction.astype(log_score.dtype))

@@ -181,6 +181,25 @@ def test_batch_with_lengths_equals_single_calls(schedule):
         np.testing.assert_array_equal(batch.path[n, :length], ref_path)
 
 
+def test_batch_with_pruning_matches_numpy_beam_reference_dense_and_sparse():
+    """Hypothesis sets of a pruned batch (computed after the loop) equal the eq.-6 reference."""
+    log_pi, log_a, _ = random_hmm(42, 29, 1, impossible=0.8, scale=1.5)
+    log_lik = 1.5 * np.random.default_rng(43).normal(size=(3, 25, 29))
+    lengths = np.array([25, 7, 18])
+    forms = (log_a, SparseTransitions.from_dense(log_a))
+    for prune in (0.0, 0.05):
+        for transitions in forms:
+            batch = max_sum_batch(*as32(log_pi), transitions, jnp.asarray(log_lik, jnp.float32),
+                                  lengths, prune=prune)
+            for n, length in enumerate(lengths):
+                ref_path, ref_score, ref_visited = numpy_beam_viterbi(
+                    log_pi, log_a, log_lik[n, :length], prune)
+                np.testing.assert_array_equal(batch.path[n, :length], ref_path)
+                np.testing.assert_array_equal(batch.visited[n, :length], ref_visited)
+                assert not np.asarray(batch.visited[n, length:]).any()
+                np.testing.assert_allclose(batch.log_score[n], ref_score, rtol=RTOL)
+
+
 def test_impossible_everything_gives_minus_inf_not_nan():
     log_pi = np.array([0.0, -np.inf, -np.inf, -np.inf])
     log_a = np.full((4, 4), -np.inf)
