@@ -145,7 +145,8 @@ def run(quick: bool = False) -> dict:
     t0 = time.perf_counter()
     result = jax.block_until_ready(ours())
     first_s = time.perf_counter() - t0
-    jaxpose_s = best_time(ours, repeats=repeats, warmup=False)
+    # best of more repeats for the ~0.1 s jaxpose call, whose single timings scatter most
+    jaxpose_s = best_time(ours, repeats=3 * repeats + 1, warmup=False)
     bar.update()
 
     def scipy_loop():

@@ -390,7 +390,8 @@ def _check_log(name: str, x: ArrayLike, shape: tuple, dims: dict) -> Array:
     """A log-probability array: -inf allowed, NaN and +inf rejected (concrete values only)."""
     x = check_array(name, x, shape, dims=dims, finite=False)
     values = host_values(x)
-    if values is not None and bool(np.any(np.isnan(values) | (values == np.inf))):
+    # one pass: NaN and +inf are exactly the values that are not < +inf
+    if values is not None and not bool(np.all(values < np.inf)):
         raise ValueError(f"{name}: contains NaN or +inf (log-probabilities must be < +inf)")
     return x
 
