@@ -364,16 +364,9 @@ def test_vmap_over_a_batch_of_gmms_matches_a_loop():
         np.testing.assert_allclose(upd.gmm.weights[i], one.weights, rtol=1e-5)
 
 
-def test_jitted_search_step_compiles_once(monkeypatch):
+def test_jitted_search_step_compiles_once(trace_counter):
     """Condition, sample, re-estimate, blend and prune inside one jit; new data: no retrace."""
-    traces = []
-    original = gmm_module._conditional_log_weights
-
-    def counting(*args):
-        traces.append(1)
-        return original(*args)
-
-    monkeypatch.setattr(gmm_module, "_conditional_log_weights", counting)
+    traces = trace_counter(gmm_module, "_conditional_log_weights")
 
     @jax.jit
     def step(g, key, parents, beliefs):

@@ -124,15 +124,8 @@ def test_variance_floor_and_iteration_limit():
     assert int(limited.n_iter) == 1 and not bool(limited.converged)
 
 
-def test_second_fit_with_new_data_does_not_retrace(monkeypatch):
-    traces = []
-    original = fit_module._e_step
-
-    def counting(*args):
-        traces.append(1)
-        return original(*args)
-
-    monkeypatch.setattr(fit_module, "_e_step", counting)
+def test_second_fit_with_new_data_does_not_retrace(trace_counter):
+    traces = trace_counter(fit_module, "_e_step")
     rng = np.random.default_rng(9)
     fit_em(rng.normal(size=(47, 2)), 2, jax.random.key(0))
     first = len(traces)

@@ -279,16 +279,8 @@ def test_works_inside_user_jit_with_traced_prune():
                                    .log_score, rtol=1e-6)
 
 
-def test_repeated_calls_with_new_data_do_not_retrace(monkeypatch):
-    traces = []
-    for name in ("_sequential", "_associative"):
-        original = getattr(hmm, name)
-
-        def counting(*args, _original=original, _name=name):
-            traces.append(_name)
-            return _original(*args)
-
-        monkeypatch.setattr(hmm, name, counting)
+def test_repeated_calls_with_new_data_do_not_retrace(trace_counter):
+    traces = trace_counter(hmm, "_sequential", "_associative")
     for seed in range(3):  # shapes used by no other test, so the first call must trace
         log_pi, log_a, log_lik = as32(*random_hmm(80 + seed, 7, 13))
         max_sum(log_pi, log_a, log_lik, prune=0.1 * seed)
