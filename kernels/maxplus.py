@@ -8,6 +8,7 @@ stays ``-inf``, so no NaN can appear as long as no input is ``+inf`` or NaN.
 
 Kernels:
     maxplus_vecmat         best[j] = max_i delta[i] + log_A[i, j]  (dense, O(S^2)).
+    maxplus_vecmat_columns the same for every column of a batch-minor ``(S, N)`` delta.
     maxplus_vecmat_sparse  the same with each destination's B possible sources listed, O(S B).
     maxplus_argmax         source[j] = argmax_i delta[i] + log_A[i, j]  (dense back-pointers).
     maxplus_matmul         C[i, k] = max_j A[i, j] + B[j, k].
@@ -30,6 +31,7 @@ from jaxtyping import Array, Float, Int
 
 __all__ = [
     "maxplus_vecmat",
+    "maxplus_vecmat_columns",
     "maxplus_vecmat_sparse",
     "maxplus_argmax",
     "maxplus_matmul",
@@ -37,10 +39,13 @@ __all__ = [
 ]
 
 _FOLDS = 3  # halvings of a reduced axis before its reduction (8 partial results)
+_COLUMN_FOLDS = 4  # at most 16 partials in maxplus_vecmat_columns ...
+_COLUMN_MIN_ROWS = 3  # ... as long as at least 3 rows of them remain
 
 
-def _fold(x: Array, combine, axis: int) -> Array:
-    """Halve ``axis`` with ``combine(first half, second half)`` while even, at most 3 times.
+def _fold(x: Array, combine, axis: int, folds: int = _FOLDS, min_size: int = 1) -> Array:
+    """Halve ``axis`` with ``combine(first half, second half)`` while even, at most ``folds`` times
+    and never below ``min_size``.
 
     The fold is elementwise and fuses into the reduction that follows, which then combines 8
     independent partial results per step: XLA:CPU otherwise emits one serial chain of vector
@@ -48,9 +53,9 @@ def _fold(x: Array, combine, axis: int) -> Array:
     dense step ~1.7x faster for S = 312 and ~3x for S = 48. Max and min are exact, so the
     result equals the plain reduction.
     """
-    for _ in range(_FOLDS):
+    for _ in range(folds):
         half, odd = divmod(x.shape[axis], 2)
-        if odd:
+        if odd or half < min_size:
             break
         x = combine(lax.slice_in_dim(x, 0, half, axis=axis),
                     lax.slice_in_dim(x, half, 2 * half, axis=axis))
@@ -70,6 +75,23 @@ def maxplus_vecmat(
         ``best[j] = max_i delta[i] + log_transition[i, j]``.
     """
     return jnp.max(_fold(delta[:, None] + log_transition, jnp.maximum, 0), axis=0)
+
+
+def maxplus_vecmat_columns(
+    delta: Float[Array, "S N"], log_transition: Float[Array, "S S"]
+) -> Float[Array, "S N"]:
+    """:func:`maxplus_vecmat` of every column of a batch-minor delta, in one kernel.
+
+    Returns ``best[j, n] = max_i delta[i, n] + log_transition[i, j]``. The batch is the
+    minor (contiguous) axis, so the reduction over the sources combines whole rows of N
+    sequences: measured faster than ``jax.vmap(maxplus_vecmat)`` for 48 <= S <= 64 and
+    N >= 32 (see ``jaxpose.core.hmm``), slower otherwise. The source axis is folded up to 4
+    times but never below 3 rows: measured on CPU (T = 1000, N = 32), 3 rows of 16 at S = 48
+    took 12.3 ms vs 13.8 ms for 6 rows of 8, while folding S = 32 down to 2 rows took 21 ms vs
+    11 ms for 4 rows.
+    """
+    x = delta[:, None, :] + log_transition[:, :, None]
+    return jnp.max(_fold(x, jnp.maximum, 0, _COLUMN_FOLDS, _COLUMN_MIN_ROWS), axis=0)
 
 
 def maxplus_vecmat_sparse(

@@ -7,6 +7,7 @@ from jaxpose.kernels.maxplus import (
     maxplus_argmax,
     maxplus_matmul,
     maxplus_vecmat,
+    maxplus_vecmat_columns,
     maxplus_vecmat_sparse,
 )
 
@@ -50,6 +51,22 @@ def test_folded_vecmat_and_argmax_match_a_loop_for_even_sizes():
         d32, a32 = jnp.asarray(delta, jnp.float32), jnp.asarray(log_a, jnp.float32)
         np.testing.assert_allclose(maxplus_vecmat(d32, a32), best, rtol=1e-6)
         np.testing.assert_array_equal(maxplus_argmax(d32, a32), np.argmax(d32[:, None] + a32, 0))
+
+
+def test_vecmat_columns_equals_a_loop_over_sources_for_every_column():
+    """Source counts 48 (4 folds, 3 rows), 32 (3 folds, 4 rows), 8, 7 (no fold) and 104."""
+    for seed, num_sources in [(30, 48), (32, 32), (34, 8), (36, 7), (38, 104)]:
+        deltas, log_a = _random(seed, num_sources, 5), _random(seed + 2, num_sources, 9)
+        log_a[:, 8] = -np.inf  # a destination no source reaches stays -inf
+        deltas[:, 4] = -np.inf  # and so does a column with no possible state
+        deltas, log_a = deltas.astype(np.float32), log_a.astype(np.float32)
+        best = np.full((9, 5), -np.inf, np.float32)
+        for i in range(num_sources):  # float32 sums, so max and + match exactly
+            best = np.maximum(best, deltas[i][None, :] + log_a[i][:, None])
+        got = maxplus_vecmat_columns(jnp.asarray(deltas), jnp.asarray(log_a))
+        np.testing.assert_array_equal(got, best)
+        for n in range(5):  # column by column it is maxplus_vecmat, exactly
+            np.testing.assert_array_equal(got[:, n], maxplus_vecmat(deltas[:, n], log_a))
 
 
 def test_first_argmax_equals_jnp_argmax_with_ties_and_all_minus_inf():

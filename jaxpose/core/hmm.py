@@ -20,13 +20,15 @@ Everything is in log space; ``-inf`` in ``log_initial``, ``log_transition`` or
 
 Implementation notes. Prefix scores are carried relative to their running best (offsets summed
 apart), so argmaxes compare numbers of order one instead of |log p| ~ 1e4-1e5 where float32
-rounding flips near-ties. The sequential schedule stores these (T, S) scores rather than
-(T, S) back-pointers and recomputes the back-pointer of the decoded state only, on the way
-back: a max-only step vectorises on XLA:CPU while the (value, index) reduction behind
-``jnp.argmax`` does not (see ``jaxpose.kernels.maxplus``), which made it ~10x faster at S = 311.
+rounding flips near-ties. The sequential schedule stores the (T, S) relaxed scores
+max_r delta_{t-1}(r) + log A(r, s) rather than (T, S) back-pointers and recomputes the
+back-pointer of the decoded state only, on the way back: a max-only step vectorises on XLA:CPU
+while the (value, index) reduction behind ``jnp.argmax`` does not (see
+``jaxpose.kernels.maxplus``), which made it ~10x faster at S = 311. The relaxed scores are also
+the hypothesis sets (finite iff reachable from a survivor), so those cost one comparison.
 Dense states are padded with impossible ones to a multiple of 8, the size the folded max-plus
-kernel runs fastest on. The hypothesis sets are not tracked inside the loop either: they follow
-from the stored scores (a state survives iff its score is finite) in one 0/1 matrix product.
+kernel runs fastest on, and a large enough dense batch of small S runs batch-minor, all
+sequences in one max-plus step (``_COLUMNS_MAX_STATES``).
 
 Public API:
     Decoding            result NamedTuple (path, log_score, visited, visited_fraction).
@@ -64,6 +66,7 @@ from jaxpose.kernels.maxplus import (
     maxplus_argmax,
     maxplus_matmul,
     maxplus_vecmat,
+    maxplus_vecmat_columns,
     maxplus_vecmat_sparse,
 )
 
@@ -81,6 +84,13 @@ SCHEDULES = ("sequential", "associative")
 SMOOTHINGS = ("none", "add_one", "empty_state")
 PADDING = -1  # value of Decoding.path past the sequence length
 _STATE_MULTIPLE = 8  # dense sequential decoding pads S up to a multiple of this
+# Dense sequential batches decode batch-minor (one maxplus_vecmat_columns per step) when the
+# padded S <= _COLUMNS_MAX_STATES and N >= _COLUMNS_MIN_BATCH, else as a vmap of single
+# sequences. Measured on CPU, T = 300, vmap / batch-minor time: S = 48: 0.65 (N = 16), 0.61
+# (24), 1.1 (32), 1.5 (48), 1.3 (64, 96); N = 32: 2.1 (S = 8), 1.2 (32), 1.05 (56, 64), 0.84
+# (104); batch-minor was also measured 1.3x slower at S = 312.
+_COLUMNS_MAX_STATES = 64
+_COLUMNS_MIN_BATCH = 32
 _UNROLL = 4  # unroll of the forward scan (measured ~5-10% faster than 1 on CPU)
 
 
@@ -174,35 +184,38 @@ Transitions = Float[Array, "S S"] | SparseTransitions
 # ----------------------------------------------------------------------------- kernels
 
 
-def _relax(delta: Float[Array, " S"], transitions: Transitions) -> Float[Array, " S"]:
-    """max_r delta(r) + log A(r, s) for every s (dense or sparse)."""
+def _relax(delta: Float[Array, "S ..."], transitions: Transitions) -> Float[Array, "S ..."]:
+    """max_r delta(r) + log A(r, s) for every s (dense or sparse; dense also batch-minor)."""
     if isinstance(transitions, SparseTransitions):
         return maxplus_vecmat_sparse(delta, transitions.predecessors, transitions.log_prob)
+    if delta.ndim == 2:
+        return maxplus_vecmat_columns(delta, transitions)
     return maxplus_vecmat(delta, transitions)
 
 
 def _best_source(
-    delta: Float[Array, " S"], transitions: Transitions, state: Int[Array, ""]
-) -> Int[Array, ""]:
-    """argmax_r delta(r) + log A(r, state): the back-pointer of one state, O(S) or O(B)."""
+    delta: Float[Array, "S ..."], transitions: Transitions, state: Int[Array, "*N"]
+) -> Int[Array, "*N"]:
+    """argmax_r delta(r) + log A(r, state): the back-pointer of one state, O(S) or O(B).
+
+    Dense transitions also take a batch-minor ``(S, N)`` delta and N states."""
     if isinstance(transitions, SparseTransitions):
         sources = transitions.predecessors[state]
         scores = delta[sources] + transitions.log_prob[state]
         return sources[first_argmax(scores)]
-    return first_argmax(delta + transitions[:, state])
+    return first_argmax(delta + transitions[:, state], axis=0)
 
 
-def _hypotheses(survivors: Bool[Array, "T S"], transitions: Transitions) -> Bool[Array, "T S"]:
+def _hypotheses(
+    survivors: Bool[Array, "T S"], log_transition: Float[Array, "S S"]
+) -> Bool[Array, "T S"]:
     """Sec. 4.2.1: the states reachable with nonzero probability from each step's survivors.
 
     ``reachable[t, s] = any_r survivors[t, r] & (log A(r, s) > -inf)``, computed for all steps
-    at once after the decoding loop; the dense case is a 0/1 matrix product (counts <= S are
-    exact in float32), which keeps this work out of the sequential loop.
+    at once by the associative schedule as a 0/1 matrix product (counts <= S are exact in
+    float32); the sequential one reads it off its relaxed scores instead.
     """
-    if isinstance(transitions, SparseTransitions):
-        possible = transitions.log_prob > -jnp.inf
-        return jnp.any(survivors[:, transitions.predecessors] & possible, axis=-1)
-    possible = (transitions > -jnp.inf).astype(jnp.float32)
+    possible = (log_transition > -jnp.inf).astype(jnp.float32)
     return survivors.astype(jnp.float32) @ possible > 0
 
 
@@ -218,30 +231,40 @@ def _normalise(x: Float[Array, "*shape"], axis) -> tuple[Float[Array, "*shape"],
     return x - best, best
 
 
-def _prune(delta: Float[Array, " S"], log_g: Float[Array, ""]) -> tuple[Array, Array]:
+def _prune(delta: Float[Array, "S ..."], log_g: Float[Array, ""], axis: int) -> tuple[Array, Array]:
     """Eq. 6: mask (-inf) every state with delta < log G + max delta (log G = -inf keeps all).
 
-    Returns the surviving scores relative to the best one and that best score.
+    ``axis`` is the state axis. Returns the surviving scores relative to the best one and that
+    best score (the state axis dropped).
     """
-    relative, best = _normalise(delta, axis=None)
-    return jnp.where(relative >= log_g, relative, -jnp.inf), best[0]
+    relative, best = _normalise(delta, axis=axis)
+    return jnp.where(relative >= log_g, relative, -jnp.inf), jnp.squeeze(best, axis)
 
 
 def _sequential(
     log_initial: Float[Array, " S"],
     transitions: Transitions,
-    log_likelihood: Float[Array, "T S"],
+    log_likelihood: Float[Array, "T S *N"],
     log_g: Float[Array, ""],
-    length: Int[Array, ""],
-) -> tuple[Int[Array, " T"], Float[Array, ""], Float[Array, "T-1 S"]]:
-    """Forward max-only scan storing the pruned prefix scores, then an O(T S) backtrack.
+    length: Int[Array, "*N"],
+) -> tuple[Int[Array, "T ..."], Float[Array, "*N"], Bool[Array, "T-1 S *N"]]:
+    """Forward max-only scan, then an O(T S) backtrack; one sequence or a batch-minor batch.
 
-    Back-pointers are not stored: on the way back the source of the decoded state at t is
-    recomputed as argmax_r delta_{t-1}(r) + log A(r, s_t), from the same float values the forward
-    max used, so the result is identical to a stored-back-pointer Viterbi.
+    The state axis comes first and optional trailing axes N are independent sequences, each
+    normalised, pruned and masked by its own length with the same float operations; dense
+    batches run one :func:`maxplus_vecmat_columns` per step (see ``_COLUMNS_MAX_STATES``).
 
-    Returns the path, its log-score and the pruned prefix scores of steps 0 .. T-2 (relative to
-    their best; ``-inf`` = pruned or impossible; frozen past ``length``).
+    The scan stores only the relaxed scores ``reached_t(s) = max_r delta_{t-1}(r) + log A(r, s)``.
+    They give the hypothesis sets directly: ``reached_t(s)`` is finite iff some surviving r
+    (pruned ones are ``-inf``) moves to s with nonzero probability. The pruned prefix scores
+    ``delta_t = prune(reached_t + log p(I_t | .))`` are then recomputed for all t at once, outside
+    the sequential loop, with the same exact operations (add, max, subtract, select), so they
+    equal the forward's bit for bit. Back-pointers are not stored either: on the way back the
+    source of the decoded state at t is recomputed as argmax_r delta_{t-1}(r) + log A(r, s_t),
+    so the result is identical to a stored-back-pointer Viterbi.
+
+    Returns the path, its log-score and the hypothesis sets of steps 1 .. T-1 (meaningless
+    past ``length``).
     """
     num_steps = log_likelihood.shape[0]
     steps = jnp.arange(1, num_steps)
@@ -250,16 +273,19 @@ def _sequential(
         delta, offset = carry
         lik, t = inputs
         reached = _relax(delta, transitions)
-        new, best = _prune(reached + lik, log_g)
+        new, best = _prune(reached + lik, log_g, axis=0)
         valid = t < length
         carry = jnp.where(valid, new, delta), jnp.where(valid, offset + best, offset)
-        return carry, delta
+        return carry, reached
 
-    first = _prune(log_initial + log_likelihood[0], log_g)
-    (last_delta, offset), deltas = lax.scan(
+    initial = jnp.expand_dims(log_initial, tuple(range(1, log_likelihood.ndim - 1)))
+    first = _prune(initial + log_likelihood[0], log_g, axis=0)
+    (last_delta, offset), reached = lax.scan(
         forward, first, (log_likelihood[1:], steps), unroll=_UNROLL
     )
-    last = first_argmax(last_delta)
+    later, _ = _prune(reached[:-1] + log_likelihood[1:-1], log_g, axis=1)
+    deltas = jnp.concatenate([first[0][None], later])[: num_steps - 1]  # delta_0 .. delta_{T-2}
+    last = first_argmax(last_delta, axis=0)
 
     def backward(state, inputs):
         delta, t = inputs
@@ -267,7 +293,8 @@ def _sequential(
         return prev, prev
 
     _, earlier = lax.scan(backward, last, (deltas, steps), reverse=True)
-    return jnp.concatenate([earlier, last[None]]), offset + jnp.max(last_delta), deltas
+    path = jnp.concatenate([earlier, last[None]])
+    return path, offset + jnp.max(last_delta, axis=0), reached > -jnp.inf
 
 
 def _maxplus_combine(early: tuple[Array, Array], late: tuple[Array, Array]):
@@ -313,13 +340,14 @@ def _associative(
     suffix = jnp.concatenate([pointers, states[None]])[::-1]
     maps = lax.associative_scan(lambda acc, step: jnp.take_along_axis(step, acc, -1), suffix)
     last = first_argmax(deltas[-1])
-    return maps[::-1, last], offsets[-1] + jnp.max(deltas[-1]), deltas[:-1]
+    reached = _hypotheses(deltas[:-1] > -jnp.inf, log_transition)
+    return maps[::-1, last], offsets[-1] + jnp.max(deltas[-1]), reached
 
 
 def _pad_states(
     log_initial: Float[Array, " S"],
     log_transition: Float[Array, "S S"],
-    log_likelihood: Float[Array, "T S"],
+    log_likelihood: Float[Array, "*N T S"],
 ) -> tuple[Array, Array, Array]:
     """Append impossible (-inf) states up to a multiple of ``_STATE_MULTIPLE``.
 
@@ -329,7 +357,8 @@ def _pad_states(
     pad = -log_initial.shape[0] % _STATE_MULTIPLE
     return (jnp.pad(log_initial, (0, pad), constant_values=-jnp.inf),
             jnp.pad(log_transition, ((0, pad), (0, pad)), constant_values=-jnp.inf),
-            jnp.pad(log_likelihood, ((0, 0), (0, pad)), constant_values=-jnp.inf))
+            jnp.pad(log_likelihood, [(0, 0)] * (log_likelihood.ndim - 1) + [(0, pad)],
+                    constant_values=-jnp.inf))
 
 
 def _decode_one(
@@ -345,17 +374,37 @@ def _decode_one(
         padded = (log_initial, transitions, log_likelihood)
         if not isinstance(transitions, SparseTransitions):
             padded = _pad_states(*padded)
-        path, log_score, deltas = _sequential(*padded, log_g, length)
+        path, log_score, reached = _sequential(*padded, log_g, length)
     else:
         dense = (
             transitions.to_dense() if isinstance(transitions, SparseTransitions) else transitions
         )
-        path, log_score, deltas = _associative(log_initial, dense, log_likelihood, length)
-    survivors = deltas[:, :num_states] > -jnp.inf
-    reached = (jnp.arange(1, num_steps) < length)[:, None] & _hypotheses(survivors, transitions)
-    visited = jnp.concatenate([(log_initial > -jnp.inf)[None], reached])
-    path = jnp.where(jnp.arange(path.shape[0]) < length, path, PADDING)
-    fraction = jnp.sum(visited) / (length * visited.shape[1])
+        path, log_score, reached = _associative(log_initial, dense, log_likelihood, length)
+    return _decoding(log_initial, path, log_score, reached[:, :num_states], length)
+
+
+def _decoding(
+    log_initial: Float[Array, " S"],
+    path: Int[Array, "T ..."],
+    log_score: Float[Array, "*N"],
+    reached: Bool[Array, "T-1 S *N"],
+    length: Int[Array, "*N"],
+) -> Decoding:
+    """Assemble a :class:`Decoding` in :func:`_sequential`'s layout (optional trailing batch).
+
+    Masks the hypothesis sets and the path past ``length``. The count behind
+    ``visited_fraction`` is an int32 sum over the leading axes (measured ~3x faster than the
+    bool reduction over a batch-minor array).
+    """
+    num_steps, num_states = path.shape[0], log_initial.shape[0]
+    batch = length.shape
+    valid = jnp.arange(num_steps).reshape((num_steps,) + (1,) * len(batch)) < length
+    initial = jnp.expand_dims(log_initial > -jnp.inf, tuple(range(1, len(batch) + 1)))
+    initial = jnp.broadcast_to(initial, (1, num_states) + batch)
+    visited = jnp.concatenate([initial, jnp.expand_dims(valid[1:], 1) & reached])
+    count = jnp.sum(visited.reshape((-1,) + batch).astype(jnp.int32), axis=0)
+    fraction = count / (length * num_states)
+    path = jnp.where(valid, path, PADDING)
     return Decoding(path, log_score, visited, fraction.astype(log_score.dtype))
 
 
@@ -371,6 +420,22 @@ def _decode_batch(
     lengths: Int[Array, " N"],
     schedule: str,
 ) -> Decoding:
+    num_states = log_initial.shape[0]
+    if (schedule == "sequential" and not isinstance(transitions, SparseTransitions)
+            and num_states + -num_states % _STATE_MULTIPLE <= _COLUMNS_MAX_STATES
+            and log_likelihood.shape[0] >= _COLUMNS_MIN_BATCH):
+        # batch-minor: (T, S, N) likelihoods, all N sequences in each max-plus step
+        padded_initial, padded_transition, padded_likelihood = _pad_states(
+            log_initial, transitions, log_likelihood
+        )
+        path, log_score, reached = _sequential(
+            padded_initial, padded_transition, jnp.transpose(padded_likelihood, (1, 2, 0)),
+            log_g, lengths,
+        )
+        path, log_score, visited, fraction = _decoding(
+            log_initial, path, log_score, reached[:, :num_states], lengths
+        )
+        return Decoding(path.T, log_score, jnp.transpose(visited, (2, 0, 1)), fraction)
     one = partial(_decode_one, schedule=schedule)
     return jax.vmap(one, in_axes=(None, None, 0, None, 0))(
         log_initial, transitions, log_likelihood, log_g, lengths
@@ -390,8 +455,8 @@ def _check_log(name: str, x: ArrayLike, shape: tuple, dims: dict) -> Array:
     """A log-probability array: -inf allowed, NaN and +inf rejected (concrete values only)."""
     x = check_array(name, x, shape, dims=dims, finite=False)
     values = host_values(x)
-    # one pass: NaN and +inf are exactly the values that are not < +inf
-    if values is not None and not bool(np.all(values < np.inf)):
+    # one pass without a temporary: the max is NaN or +inf iff some value is (NaN propagates)
+    if values is not None and values.size and not bool(np.max(values) < np.inf):
         raise ValueError(f"{name}: contains NaN or +inf (log-probabilities must be < +inf)")
     return x
 

@@ -200,6 +200,39 @@ def test_batch_with_pruning_matches_numpy_beam_reference_dense_and_sparse():
                 np.testing.assert_allclose(batch.log_score[n], ref_score, rtol=RTOL)
 
 
+@pytest.mark.parametrize("num_states", [29, 46])
+def test_batch_minor_decoding_equals_single_calls_and_numpy_beam_reference(num_states):
+    """A dense batch of N >= 32 takes the batch-minor forward; every field equals max_sum's."""
+    num_seq = 32
+    assert num_seq >= hmm._COLUMNS_MIN_BATCH
+    log_pi, log_a, _ = random_hmm(44 + num_states, num_states, 1, impossible=0.5, scale=1.5)
+    rng = np.random.default_rng(45)
+    log_lik = 1.5 * rng.normal(size=(num_seq, 21, num_states))
+    log_lik[rng.random(log_lik.shape) < 0.05] = -np.inf  # impossible observations too
+    lengths = rng.integers(1, 22, size=num_seq)
+    lengths[:2] = (21, 1)
+    for prune in (0.0, 0.05):
+        batch = max_sum_batch(*as32(log_pi, log_a, log_lik), lengths, prune=prune)
+        for n, length in enumerate(lengths):
+            one = max_sum(*as32(log_pi, log_a, log_lik[n]), length=int(length), prune=prune)
+            for field in ("path", "log_score", "visited", "visited_fraction"):
+                np.testing.assert_array_equal(getattr(batch, field)[n], getattr(one, field))
+            ref_path, ref_score, ref_visited = numpy_beam_viterbi(
+                log_pi, log_a, log_lik[n, :length], prune)
+            np.testing.assert_array_equal(batch.visited[n, :length], ref_visited)
+            if np.isfinite(ref_score):
+                np.testing.assert_array_equal(batch.path[n, :length], ref_path)
+                np.testing.assert_allclose(batch.log_score[n], ref_score, rtol=RTOL)
+            else:
+                assert batch.log_score[n] == -np.inf
+    single_step = max_sum_batch(*as32(log_pi, log_a, log_lik[:, :1]))  # T = 1: no loop steps
+    for n in range(num_seq):
+        ref_path, ref_score, _ = numpy_beam_viterbi(log_pi, log_a, log_lik[n, :1])
+        np.testing.assert_allclose(single_step.log_score[n], ref_score, rtol=RTOL)
+        if np.isfinite(ref_score):
+            np.testing.assert_array_equal(single_step.path[n], ref_path)
+
+
 def test_impossible_everything_gives_minus_inf_not_nan():
     log_pi = np.array([0.0, -np.inf, -np.inf, -np.inf])
     log_a = np.full((4, 4), -np.inf)
