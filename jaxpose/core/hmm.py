@@ -369,7 +369,7 @@ def _decode_one(
     length: Int[Array, ""],
     schedule: str,
 ) -> Decoding:
-    num_steps, num_states = log_likelihood.shape
+    num_states = log_likelihood.shape[1]
     if schedule == "sequential":
         padded = (log_initial, transitions, log_likelihood)
         if not isinstance(transitions, SparseTransitions):
