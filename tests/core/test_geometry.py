@@ -254,17 +254,22 @@ def test_se3_exp_log_apply_match_expm(xi, p):
     _close_up_to_sign(T.rotation(), Rotation.from_matrix(ref[:, :3, :3]).as_quat(scalar_first=True))
 
 
-@given(twists, twists, twists)
-def test_se3_group_laws(a, b, c):
-    A, Bm, C = g.SE3.exp(a), g.SE3.exp(b), g.SE3.exp(c)
+def _assert_group_laws(group, a, b, c, size):
+    """Associativity, matrix homomorphism, inverses and identity for ``group.exp`` of tangents."""
+    A, Bm, C = group.exp(a), group.exp(b), group.exp(c)
     np.testing.assert_allclose(((A @ Bm) @ C).as_matrix(), (A @ (Bm @ C)).as_matrix(), atol=1e-4)
     np.testing.assert_allclose(
         (A @ Bm).as_matrix(), np.asarray(A.as_matrix()) @ np.asarray(Bm.as_matrix()), atol=1e-4
     )
-    eye = np.broadcast_to(np.eye(4), (B, 4, 4))
+    eye = np.broadcast_to(np.eye(size), (B, size, size))
     np.testing.assert_allclose((A @ A.inverse()).as_matrix(), eye, atol=1e-5)
     np.testing.assert_allclose((A.inverse() @ A).as_matrix(), eye, atol=1e-5)
-    np.testing.assert_allclose((A @ g.SE3.identity()).as_matrix(), A.as_matrix(), atol=1e-6)
+    np.testing.assert_allclose((A @ group.identity()).as_matrix(), A.as_matrix(), atol=1e-6)
+
+
+@given(twists, twists, twists)
+def test_se3_group_laws(a, b, c):
+    _assert_group_laws(g.SE3, a, b, c, 4)
     np.testing.assert_allclose(
         g.SE3.identity((2, 3)).as_matrix(), np.broadcast_to(np.eye(4), (2, 3, 4, 4))
     )
@@ -298,14 +303,7 @@ def test_se2_exp_log_apply_match_expm(xi, p):
 
 @given(twists2, twists2, twists2)
 def test_se2_group_laws(a, b, c):
-    A, Bm, C = g.SE2.exp(a), g.SE2.exp(b), g.SE2.exp(c)
-    np.testing.assert_allclose(((A @ Bm) @ C).as_matrix(), (A @ (Bm @ C)).as_matrix(), atol=1e-4)
-    np.testing.assert_allclose(
-        (A @ Bm).as_matrix(), np.asarray(A.as_matrix()) @ np.asarray(Bm.as_matrix()), atol=1e-4
-    )
-    eye = np.broadcast_to(np.eye(3), (B, 3, 3))
-    np.testing.assert_allclose((A @ A.inverse()).as_matrix(), eye, atol=1e-5)
-    np.testing.assert_allclose((A @ g.SE2.identity()).as_matrix(), A.as_matrix(), atol=1e-6)
+    _assert_group_laws(g.SE2, a, b, c, 3)
     T = g.SE2.from_rotation_and_translation(a[:, 2], a[:, :2])
     np.testing.assert_allclose(T.apply(np.zeros(2)), a[:, :2], atol=1e-6)
     np.testing.assert_allclose(T.rotation(), a[:, 2], atol=1e-5)
