@@ -2,20 +2,20 @@
 
 Parts, each a module with ``run(quick: bool)``:
     registration  one frame's hypotheses registered by jaxpose (one compiled call) vs scipy
-                  least_squares(method="trf") over the same residual and the same 25 starts
+                  least_squares(method="trf") over the same residual and the same 25 starts;
+                  reported under ``registration``
+    parsing       Tables 1-2 (``controlled``, ``child``: rgb / depth / combined block, edge and
+                  state metrics) and Fig. 8 (``pruning``), with ``n_states`` and ``data``;
+                  reported at the top level
 """
 
 from __future__ import annotations
 
-import importlib
+from benchmarks.assembly import parsing, registration
 
-DESCRIPTION = "assembly parsing (paper 003): template registration vs scipy TRF"
-PARTS = ("registration",)
+DESCRIPTION = "assembly parsing (paper 003): Tables 1-2, Fig. 8, registration vs scipy TRF"
 
 
 def run(quick: bool = False) -> dict:
-    """Run every part and return ``{part: result}``."""
-    return {
-        part: importlib.import_module(f"benchmarks.assembly.{part}").run(quick=quick)
-        for part in PARTS
-    }
+    """Run both parts: ``{"registration": {...}, "controlled": ..., "child": ..., ...}``."""
+    return {"registration": registration.run(quick=quick), **parsing.run(quick=quick)}

@@ -30,7 +30,8 @@ Images: RGB uint8 (``[0, 1]`` floats inside), depth in mm (NaN = missing), pixel
 (:func:`jaxpose.render.render_template`).
 
 Public API: ``MODALITIES``, ``ParserSettings``, ``DEFAULT_SETTINGS``, ``AssemblyModel``,
-``Preprocessed``, ``preprocess_frame``, ``VideoScores``, ``score_video``, ``ParseResult``,
+``Preprocessed``, ``preprocess_frame``, ``VideoScores``, ``score_modalities``, ``score_video``,
+``ParseResult``,
 ``decode``, ``parse_video``, ``overlay``, ``parse_video_folder``.
 """
 
@@ -87,6 +88,7 @@ __all__ = [
     "Preprocessed",
     "preprocess_frame",
     "VideoScores",
+    "score_modalities",
     "score_video",
     "ParseResult",
     "decode",
@@ -270,6 +272,24 @@ def _hand_free_keyframes(folder: BlockVideoFolder) -> list[int]:
     return list(keyframes)
 
 
+def _fit_classifier(proxies: dict, key: Array, settings: ParserSettings, max_pixels: int):
+    """The blocks/hands classifier of sec. 5.2.2 from ``{label: [(rgb, foreground), ...]}``."""
+    for label, what in ((BLOCKS, "hand-free keyframe"), (HANDS, "action frame")):
+        if not proxies[label]:
+            raise ValueError(f"videos: no {what} to train the pixel classifier on")
+    pixels = {
+        label: proxy_pixels(
+            np.stack([p[0] for p in pairs]),
+            np.stack([p[1] for p in pairs]),
+            min_saturation=settings.min_saturation,
+            max_pixels=max_pixels,
+            rng=label,
+        )
+        for label, pairs in proxies.items()
+    }
+    return PixelClassifier.fit(pixels[BLOCKS], pixels[HANDS], key)
+
+
 @dataclass(frozen=True)
 class AssemblyModel:
     """Everything :func:`parse_video` needs, learnt from annotated training videos.
@@ -297,6 +317,8 @@ class AssemblyModel:
         smoothing: str = "empty_state",
         settings: ParserSettings = DEFAULT_SETTINGS,
         max_pixels: int = 100_000,
+        classifier: PixelClassifier | None = None,
+        sequences: Sequence[Sequence[AssemblyState]] = (),
     ) -> AssemblyModel:
         """Train on annotated video folders (``ground_truth.json`` beside the frames).
 
@@ -312,11 +334,18 @@ class AssemblyModel:
                 ``"empty_state"`` is the paper's (sec. 5.3.2).
             settings: :class:`ParserSettings`.
             max_pixels: cap on each class's proxy pixels.
+            classifier: a fitted :class:`PixelClassifier` to use instead of fitting one (e.g.
+                one classifier for all folds of a cross-validation); no proxy pixels are read.
+            sequences: further annotated state sequences without frames (each from the empty
+                state, over the same library), added to the state space and the keyframe
+                transitions, as paper 003 trains on all 145 annotated child's-play sequences
+                but has keyframes for 72 videos (sec. 6.1.2).
 
         Raises:
             ValueError / FileNotFoundError: naming the argument or the file: no videos, a
                 folder without ground truth, different libraries, no hand-free keyframe or
-                no action frame in the whole set.
+                no action frame in the whole set (when fitting the classifier), a bad
+                sequence.
         """
         key = check_key("key", key)
         check_choice("smoothing", smoothing, SMOOTHINGS)
@@ -326,41 +355,45 @@ class AssemblyModel:
             raise ValueError("videos: expected a sequence of video folders")
         if not videos:
             raise ValueError("videos: expected at least one training video")
+        if classifier is not None and not isinstance(classifier, PixelClassifier):
+            raise ValueError(
+                f"classifier: expected a PixelClassifier or None, got {type(classifier).__name__}"
+            )
+        if isinstance(sequences, str | bytes) or not isinstance(sequences, Sequence):
+            raise ValueError("sequences: expected a sequence of state sequences")
         folders = [_open(v, f"videos[{i}]") for i, v in enumerate(videos)]
         library = folders[0].library
-        sequences, frame_sequences, proxies = [], [], {BLOCKS: [], HANDS: []}
+        state_sequences, frame_sequences, proxies = [], [], {BLOCKS: [], HANDS: []}
         for i, folder in enumerate(folders):
             if folder.library != library:
                 raise ValueError(f"videos[{i}]: block library differs from that of videos[0]")
             states, frame_states, action_frames = _ground_truth(folder)
-            sequences.append(states)
+            state_sequences.append(states)
             frame_sequences.append([states[s] for s in frame_states])
-            for label, frames in (
-                (BLOCKS, _hand_free_keyframes(folder)),
-                (HANDS, action_frames),
+            if classifier is None:
+                for label, frames in (
+                    (BLOCKS, _hand_free_keyframes(folder)),
+                    (HANDS, action_frames),
+                ):
+                    for f in frames:
+                        fg, _ = _foreground(folder.depth_mm(f), folder.intrinsics.K, settings)
+                        proxies[label].append((folder.rgb(f), fg))
+        if classifier is None:
+            classifier = _fit_classifier(proxies, key, settings, max_pixels)
+        for i, sequence in enumerate(sequences):
+            if not isinstance(sequence, Sequence) or not all(
+                isinstance(state, AssemblyState) and state.library == library for state in sequence
             ):
-                for f in frames:
-                    fg, _ = _foreground(folder.depth_mm(f), folder.intrinsics.K, settings)
-                    proxies[label].append((folder.rgb(f), fg))
-        for label, what in ((BLOCKS, "hand-free keyframe"), (HANDS, "action frame")):
-            if not proxies[label]:
-                raise ValueError(f"videos: no {what} to train the pixel classifier on")
-        pixels = {
-            label: proxy_pixels(
-                np.stack([p[0] for p in pairs]),
-                np.stack([p[1] for p in pairs]),
-                min_saturation=settings.min_saturation,
-                max_pixels=max_pixels,
-                rng=label,
-            )
-            for label, pairs in proxies.items()
-        }
-        space = StateSpace.from_sequences(sequences, library)
+                raise ValueError(
+                    f"sequences[{i}]: expected a sequence of AssemblyState over the videos' library"
+                )
+            state_sequences.append(list(sequence))
+        space = StateSpace.from_sequences(state_sequences, library)
         return cls(
             space=space,
-            keyframe_transitions=transition_model(space, sequences, smoothing=smoothing),
+            keyframe_transitions=transition_model(space, state_sequences, smoothing=smoothing),
             frame_transitions=transition_model(space, frame_sequences, smoothing=smoothing),
-            classifier=PixelClassifier.fit(pixels[BLOCKS], pixels[HANDS], key),
+            classifier=classifier,
             settings=settings,
         )
 
@@ -389,9 +422,12 @@ class VideoScores(NamedTuple):
         frames: ``(T,)`` int32 frame numbers.
         granularity: ``"frames"`` (every frame) or ``"keyframes"``; selects the transitions.
         modality: ``"rgb"``, ``"depth"`` or ``"combined"``.
-        log_lik: ``(T, S)`` float64 log P(I_t, p*_t | s) of eq. 2 for every state ``s``.
+        log_lik: ``(T, S)`` float64 log P(I_t, p*_t | s) of eq. 2 for every scored state
+            ``s``; ``-inf`` where ``scored`` is False.
+        scored: ``(T, S)`` bool, the (frame, state) pairs that were registered: every pair, or
+            with ``reachable_only`` the hypothesis sets of exact Viterbi (sec. 4.2.1).
         poses: ``poses[t][s]``: ``(C_s, 3)`` registered ``(theta, tx, ty)`` of each sub-part of
-            state ``s`` at frame ``t`` (NaN where no segment was assigned).
+            state ``s`` at frame ``t`` (NaN where no segment was assigned or not scored).
         timings: seconds per stage (``"plane"``, ``"classify"``, ``"segment"``,
             ``"register"``), summed over the frames.
     """
@@ -400,8 +436,22 @@ class VideoScores(NamedTuple):
     granularity: str
     modality: str
     log_lik: Float[np.ndarray, "T S"]
+    scored: Bool[np.ndarray, "T S"]
     poses: list[list[np.ndarray]]
     timings: dict[str, float]
+
+    def select(self, states: Sequence[int]) -> VideoScores:
+        """The scores of the states ``states`` (indices into this space), in that order: the
+        scores of a smaller space whose states all lie in this one (e.g. a cross-validation
+        fold's, from scores over the union of the folds' spaces)."""
+        index = np.asarray(states, np.int64).reshape(-1)
+        if index.size and (index.min() < 0 or index.max() >= self.log_lik.shape[1]):
+            raise ValueError(f"states: expected indices in [0, {self.log_lik.shape[1]})")
+        return self._replace(
+            log_lik=self.log_lik[:, index],
+            scored=self.scored[:, index],
+            poses=[[row[s] for s in index] for row in self.poses],
+        )
 
 
 def _padded_centroids(centroids: np.ndarray) -> tuple[np.ndarray, int]:
@@ -414,68 +464,139 @@ def _padded_centroids(centroids: np.ndarray) -> tuple[np.ndarray, int]:
     return np.concatenate([np.asarray(centroids, np.float32).reshape(-1, 2), pad]), count
 
 
-def score_video(
+def _chosen_frames(folder: BlockVideoFolder, frames: str | None) -> np.ndarray:
+    check_choice("frames", frames, (None, "keyframes"))
+    if frames == "keyframes":
+        if not folder.keyframes:
+            raise ValueError(f"frames: {folder.root} has no keyframes.json to parse")
+        return np.asarray(folder.keyframes, np.int32)
+    return np.arange(folder.n_frames, dtype=np.int32)
+
+
+def _transitions(model: AssemblyModel, granularity: str) -> TransitionModel:
+    return model.keyframe_transitions if granularity == "keyframes" else model.frame_transitions
+
+
+def _reachable(tm: TransitionModel, num_steps: int) -> np.ndarray:
+    """``(T, S)`` hypothesis sets of exact Viterbi (G = 0): every state reachable from the
+    initial distribution in t moves of nonzero probability. Scores of eq. 2 are finite, so the
+    sets do not depend on them; ``jaxpose.core.hmm`` computes them on zero likelihoods."""
+    zeros = np.zeros((num_steps, tm.log_transition.shape[0]), np.float32)
+    return np.asarray(max_sum(tm.log_initial, tm.log_transition, zeros).visited)
+
+
+def score_modalities(
     model: AssemblyModel,
     video: Any,
+    modalities: Sequence[str] = MODALITIES,
     *,
-    modality: str = "rgb",
     frames: str | None = None,
-) -> VideoScores:
-    """Pre-process the parsed frames and score every state of the space on each (sec. 4.2.2).
+    reachable_only: bool = True,
+) -> dict[str, VideoScores]:
+    """Pre-process the parsed frames once and score the states on each, per modality.
+
+    Every scored state is registered to the frame (eq. 7, all sub-parts from all proposal
+    centroids with ``settings.num_rotations`` rotations in one compiled call per modality,
+    Hungarian assignment of sub-parts to segments) and scored by eq. 2 (sec. 4.2.2), in RGB
+    and in depth separately; the combined RGB-D score is their sum (sec. 5.3.2).
 
     Args:
         model: a trained :class:`AssemblyModel`.
         video: a video folder path or :class:`BlockVideoFolder` over the model's library.
-        modality: ``"rgb"``, ``"depth"`` or ``"combined"`` (sum of both, sec. 5.3.2).
+        modalities: any of ``"rgb"``, ``"depth"``, ``"combined"``; each image is registered
+            once however many of them need it.
         frames: ``None`` for every frame, ``"keyframes"`` for the folder's keyframes.
+        reachable_only: register only the states of exact Viterbi's hypothesis sets (the
+            states reachable from the empty state under the model's transitions, sec.
+            4.2.1). Decoding with any pruning coefficient G then gives the same result as
+            with every state scored (pruned sets are subsets of these), for less work when
+            the transitions are sparse.
 
     Returns:
-        :class:`VideoScores`.
+        ``{modality: VideoScores}`` for the requested modalities.
 
     Raises:
         ValueError: naming the argument: an unknown modality or frame selection, a video
             without keyframes for ``"keyframes"``, a library other than the model's.
     """
     model = _check_model(model)
-    check_choice("modality", modality, MODALITIES)
-    check_choice("frames", frames, (None, "keyframes"))
+    if isinstance(modalities, str) or not isinstance(modalities, Sequence) or not modalities:
+        raise ValueError(f"modalities: expected a non-empty sequence of {MODALITIES}")
+    for i, modality in enumerate(modalities):
+        check_choice(f"modalities[{i}]", modality, MODALITIES)
+    bases = tuple(b for b in ("rgb", "depth") if b in modalities or "combined" in modalities)
     folder = _open(video)
     if folder.library != model.space.library:
         raise ValueError(f"video: {folder.root}: block library differs from the model's")
-    if frames == "keyframes":
-        if not folder.keyframes:
-            raise ValueError(f"frames: {folder.root} has no keyframes.json to parse")
-        chosen = np.asarray(folder.keyframes, np.int32)
+    chosen = _chosen_frames(folder, frames)
+    granularity = "keyframes" if frames == "keyframes" else "frames"
+    num_states = len(model.space)
+    if reachable_only:
+        scored = _reachable(_transitions(model, granularity), len(chosen))
     else:
-        chosen = np.arange(folder.n_frames, dtype=np.int32)
+        scored = np.ones((len(chosen), num_states), bool)
 
     hypotheses = model.hypotheses()
-    timings = dict.fromkeys(_STAGES[:-1], 0.0)
-    log_lik, poses = [], []
-    for f in chosen:
+    timings = {base: dict.fromkeys(_STAGES[:-1], 0.0) for base in bases}
+    log_lik = {base: np.full(scored.shape, -np.inf) for base in bases}
+    poses = {base: [] for base in bases}
+    for t, f in enumerate(chosen):
         pre = preprocess_frame(
             folder.rgb(f), folder.depth_mm(f), folder.intrinsics.K, model.classifier,
             model.settings,
         )  # fmt: skip
-        for stage, seconds in pre.timings.items():
-            timings[stage] += seconds
         centroids, count = _padded_centroids(pre.centroids)
-        t0 = time.perf_counter()
-        scores = score_hypotheses(
-            hypotheses,
-            centroids,
-            pre.missing,
-            rgb=pre.rgb,
-            depth=pre.height,
-            modality=modality,
-            num_rotations=model.settings.num_rotations,
+        states = np.flatnonzero(scored[t])
+        for base in bases:
+            for stage, seconds in pre.timings.items():
+                timings[base][stage] += seconds
+            t0 = time.perf_counter()
+            scores = score_hypotheses(
+                [hypotheses[s] for s in states],
+                centroids,
+                pre.missing,
+                rgb=pre.rgb,
+                depth=pre.height,
+                modality=base,
+                num_rotations=model.settings.num_rotations,
+            )
+            timings[base]["register"] += time.perf_counter() - t0
+            log_lik[base][t, states] = scores.log_lik
+            row = [np.full((len(h), 3), np.nan) for h in hypotheses]
+            for s, seg, pose in zip(states, scores.segments, scores.poses, strict=True):
+                row[s] = np.where((seg >= count)[:, None], np.nan, pose)
+            poses[base].append(row)
+    out = {
+        base: VideoScores(chosen, granularity, base, log_lik[base], scored, poses[base],
+                          timings[base])
+        for base in bases
+    }  # fmt: skip
+    if "combined" in modalities:  # pre-processing ran once, both registrations count
+        both = {**timings["rgb"], "register": sum(timings[b]["register"] for b in bases)}
+        out["combined"] = out["rgb"]._replace(
+            modality="combined", log_lik=log_lik["rgb"] + log_lik["depth"], timings=both
         )
-        timings["register"] += time.perf_counter() - t0
-        log_lik.append(np.asarray(scores.log_lik, np.float64))
-        pairs = zip(scores.segments, scores.poses, strict=True)
-        poses.append([np.where((seg >= count)[:, None], np.nan, p) for seg, p in pairs])
-    granularity = "keyframes" if frames == "keyframes" else "frames"
-    return VideoScores(chosen, granularity, modality, np.stack(log_lik), poses, timings)
+    return {modality: out[modality] for modality in modalities}
+
+
+def score_video(
+    model: AssemblyModel,
+    video: Any,
+    *,
+    modality: str = "rgb",
+    frames: str | None = None,
+    reachable_only: bool = True,
+) -> VideoScores:
+    """:func:`score_modalities` for one modality (``"rgb"``, ``"depth"`` or ``"combined"``).
+
+    Raises:
+        ValueError: naming the argument, as :func:`score_modalities`, or an unknown modality.
+    """
+    check_choice("modality", modality, MODALITIES)
+    scores = score_modalities(
+        model, video, (modality,), frames=frames, reachable_only=reachable_only
+    )
+    return scores[modality]
 
 
 # ----------------------------------------------------------------------------- decoding
@@ -531,8 +652,7 @@ def decode(model: AssemblyModel, scores: VideoScores, *, prune: float = 0.0) -> 
             f"scores: log_lik has {scores.log_lik.shape[1]} states, the model's space "
             f"{len(model.space)}"
         )
-    keyframes = scores.granularity == "keyframes"
-    tm = model.keyframe_transitions if keyframes else model.frame_transitions
+    tm = _transitions(model, scores.granularity)
     t0 = time.perf_counter()
     result = max_sum(tm.log_initial, tm.log_transition, scores.log_lik, prune=prune)
     path = np.asarray(result.path, np.int32)

@@ -110,6 +110,8 @@ __all__ = [
     "build_video",
     "save_video",
     "write_block_videos",
+    "video_plan",
+    "state_sequence",
 ]
 
 TABLE = -1  #: label of table pixels
@@ -576,6 +578,48 @@ def _build_script(target: TargetModel, config: VideoConfig, rng) -> list[Step]:
     return steps
 
 
+def _script(target: TargetModel, config: VideoConfig, rng) -> tuple[list[Step], list]:
+    """``(steps, states)``: the actions of one video and the states from the empty one on."""
+    steps = _build_script(target, config, rng)
+    states = [AssemblyState(target.state.library)]
+    for step in steps:
+        states.append(_apply(states[-1], step))
+    return steps, states
+
+
+def _preset(kind: str, config: VideoConfig | None) -> VideoConfig:
+    check_choice("kind", kind, KINDS)
+    config = (CONTROLLED if kind == "controlled" else CHILD) if config is None else config
+    if not isinstance(config, VideoConfig):
+        raise ValueError(f"config: expected a VideoConfig, got {type(config).__name__}")
+    return config
+
+
+def state_sequence(
+    target: Any, kind: str = "controlled", seed: int = 0, *, config: VideoConfig | None = None
+) -> tuple[AssemblyState, ...]:
+    """The ground-truth state sequence of ``build_video(target, kind, seed, config=config)``,
+    without rendering a frame (fast: the script of actions only).
+
+    For videos whose state sequence is annotated but whose frames are not used, as the 145
+    child's-play sequences that train paper 003's transitions next to 72 videos with keyframes
+    (sec. 6.1.2).
+    """
+    target = _check_target(target)
+    config = _preset(kind, config)
+    seed = check_int("seed", seed, minimum=0)
+    return tuple(_script(target, config, np.random.default_rng(seed))[1])
+
+
+def video_plan(index: int, seed: int = 0) -> tuple[TargetModel, int]:
+    """``(target, video seed)`` of video ``index`` of :func:`write_block_videos` with ``seed``:
+    ``TARGET_MODELS[index % 6]`` and a seed drawn from ``(seed, index)``."""
+    index = check_int("index", index, minimum=0)
+    seed = check_int("seed", seed, minimum=0)
+    video_seed = int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+    return TARGET_MODELS[index % len(TARGET_MODELS)], video_seed
+
+
 # ----------------------------------------------------------------------------- table motion
 
 
@@ -801,17 +845,11 @@ def build_video(
         its actions, and every keyframe shows its state.
     """
     target = _check_target(target)
-    check_choice("kind", kind, KINDS)
+    config = _preset(kind, config)
     seed = check_int("seed", seed, minimum=0)
-    config = (CONTROLLED if kind == "controlled" else CHILD) if config is None else config
-    if not isinstance(config, VideoConfig):
-        raise ValueError(f"config: expected a VideoConfig, got {type(config).__name__}")
     rng = np.random.default_rng(seed)
     camera = rig_camera()
-    steps = _build_script(target, config, rng)
-    states = [AssemblyState(target.state.library)]
-    for step in steps:
-        states.append(_apply(states[-1], step))
+    steps, states = _script(target, config, rng)
     starts = _timeline(len(states), config, rng)
     n_frames = int(starts[-1])
 
@@ -949,8 +987,9 @@ def write_block_videos(
     (``progress(done, total)`` is called after each video).
 
     Video ``i`` builds ``TARGET_MODELS[i % 6]`` (so 30 controlled videos are five of each
-    model, as in paper 003 sec. 5.1.1) with a seed drawn from ``(seed, i)``. The whole folder is
-    staged in a temporary sibling and renamed at the end: nothing half-written is left behind.
+    model, as in paper 003 sec. 5.1.1) with a seed drawn from ``(seed, i)``
+    (:func:`video_plan`). The whole folder is staged in a temporary sibling and renamed at the
+    end: nothing half-written is left behind.
     ``out`` must not exist or be an empty folder. This is what ``jaxpose synth blocks`` runs.
 
     The index: ``{"format": "jaxpose.block_videos", "version": 1, "kind", "seed",
@@ -964,8 +1003,7 @@ def write_block_videos(
     with staged_folder(out) as staging:
         entries = []
         for i in range(n_videos):
-            video_seed = int(np.random.SeedSequence([seed, i]).generate_state(1)[0])
-            target = TARGET_MODELS[i % len(TARGET_MODELS)]
+            target, video_seed = video_plan(i, seed)
             video = build_video(target, kind, video_seed, config=config)
             save_video(video, staging / f"video_{i:03d}")
             entries.append(

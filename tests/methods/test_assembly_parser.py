@@ -161,3 +161,45 @@ def test_bad_inputs(world, tmp_path):
     with pytest.raises(ValueError, match="out_dir"):
         ap.parse_video_folder(root / "test", model, out_dir=occupied)
     assert [p.name for p in occupied.iterdir()] == ["keep.txt"]
+
+
+def test_modalities_share_one_pass_and_reachable_states_suffice(world):
+    root, model, scores = world
+    every = ap.score_modalities(model, root / "test", frames="keyframes", reachable_only=False)
+    assert every["rgb"].scored.all() and np.all(np.isfinite(every["rgb"].log_lik))
+    np.testing.assert_array_equal(
+        every["combined"].log_lik, every["rgb"].log_lik + every["depth"].log_lik
+    )
+    # reachable-only scores: the same values where scored, -inf elsewhere (at the first
+    # keyframe only the empty state is reachable: every assembly starts empty)
+    assert not scores.scored.all() and scores.scored[0, 0] and scores.scored[0].sum() == 1
+    done = scores.scored
+    np.testing.assert_array_equal(scores.log_lik[done], every["rgb"].log_lik[done])
+    assert np.all(scores.log_lik[~scores.scored] == -np.inf)
+    for prune in (0.0, 1e-30, 0.5):
+        a, b = ap.decode(model, scores, prune=prune), ap.decode(model, every["rgb"], prune=prune)
+        np.testing.assert_array_equal(a.path, b.path)
+        assert a.log_score == b.log_score and a.visited_fraction == b.visited_fraction
+
+
+def test_fold_models_reuse_the_classifier_and_select_their_states(world):
+    root, model, scores = world
+    extra = [read_block_video(root / "test").ground_truth_states()]
+    fold = ap.AssemblyModel.train(
+        [root / "train_pyramid"], jax.random.key(1), settings=SETTINGS,
+        classifier=model.classifier, sequences=extra,
+    )  # fmt: skip
+    assert fold.classifier is model.classifier
+    # the pyramid video's states plus the extra tower sequence's: the same set as the model's
+    assert set(fold.space.states) == set(model.space.states)
+    index = [model.space.index(s) for s in fold.space.states]
+    sub = scores.select(index)
+    np.testing.assert_array_equal(sub.log_lik, scores.log_lik[:, index])
+    assert [len(p) for p in sub.poses[-1]] == [len(layout(s)) for s in fold.space.states]
+    with pytest.raises(ValueError, match="states"):
+        scores.select([len(model.space)])
+    with pytest.raises(ValueError, match=r"sequences\[0\]"):
+        ap.AssemblyModel.train([root / "test"], jax.random.key(0), sequences=[[None]],
+                               classifier=model.classifier)  # fmt: skip
+    with pytest.raises(ValueError, match="classifier"):
+        ap.AssemblyModel.train([root / "test"], jax.random.key(0), classifier="kmeans")

@@ -178,3 +178,16 @@ def test_determinism(controlled):
     np.testing.assert_array_equal(again.rgb, controlled.rgb)
     np.testing.assert_array_equal(again.depth_mm, controlled.depth_mm)
     assert again.ground_truth() == controlled.ground_truth()
+
+
+def test_state_sequence_is_the_video_ground_truth(child):
+    # the script-only sequence equals the rendered video's states, for the same arguments
+    seed = child.meta["seed"]
+    assert B.state_sequence(child.meta["target"], "child", seed, config=FAST_CHILD) == child.states
+    target, video_seed = B.video_plan(7, seed=1)
+    assert target == B.TARGET_MODELS[1]
+    assert B.video_plan(7, seed=1) == (target, video_seed) != B.video_plan(7, seed=2)
+    with pytest.raises(ValueError, match="kind"):
+        B.state_sequence("tower", "adult")
+    with pytest.raises(ValueError, match="index"):
+        B.video_plan(-1)
