@@ -20,12 +20,12 @@ Everything is in log space; ``-inf`` in ``log_initial``, ``log_transition`` or
 
 Implementation notes. Prefix scores are carried relative to their running best (offsets summed
 apart), so argmaxes compare numbers of order one instead of |log p| ~ 1e4-1e5 where float32
-rounding flips near-ties. The sequential schedule stores the (T, S) relaxed scores
-max_r delta_{t-1}(r) + log A(r, s) rather than (T, S) back-pointers and recomputes the
-back-pointer of the decoded state only, on the way back: a max-only step vectorises on XLA:CPU
-while the (value, index) reduction behind ``jnp.argmax`` does not (see
-``jaxpose.kernels.maxplus``), which made it ~10x faster at S = 311. The relaxed scores are also
-the hypothesis sets (finite iff reachable from a survivor), so those cost one comparison.
+rounding flips near-ties. The sequential schedule stores the (T, S) pruned prefix scores
+rather than (T, S) back-pointers and recomputes the back-pointer of the decoded state only, on
+the way back: a max-only step vectorises on XLA:CPU while the (value, index) reduction behind
+``jnp.argmax`` does not (see ``jaxpose.kernels.maxplus``), which made it ~10x faster at
+S = 311. The hypothesis sets are the finite relaxed scores max_r delta_{t-1}(r) + log A(r, s)
+(reachable from a survivor), so those cost one comparison.
 Dense states are padded with impossible ones to a multiple of 8, the size the folded max-plus
 kernel runs fastest on, and a large enough dense batch of small S runs batch-minor, all
 sequences in one max-plus step (``_COLUMNS_MAX_STATES``).
@@ -256,14 +256,15 @@ def _sequential(
     normalised, pruned and masked by its own length with the same float operations; dense
     batches run one :func:`maxplus_vecmat_columns` per step (see ``_COLUMNS_MAX_STATES``).
 
-    The scan stores only the relaxed scores ``reached_t(s) = max_r delta_{t-1}(r) + log A(r, s)``.
-    They give the hypothesis sets directly: ``reached_t(s)`` is finite iff some surviving r
-    (pruned ones are ``-inf``) moves to s with nonzero probability. The pruned prefix scores
-    ``delta_t = prune(reached_t + log p(I_t | .))`` are then recomputed for all t at once, outside
-    the sequential loop, with the same exact operations (add, max, subtract, select), so they
-    equal the forward's bit for bit. Back-pointers are not stored either: on the way back the
-    source of the decoded state at t is recomputed as argmax_r delta_{t-1}(r) + log A(r, s_t),
-    so the result is identical to a stored-back-pointer Viterbi.
+    Each step stores the pruned prefix scores ``delta_t = prune(reached_t + log p(I_t | .))``
+    (relative to their best) and whether the relaxed scores
+    ``reached_t(s) = max_r delta_{t-1}(r) + log A(r, s)`` are finite: that is the hypothesis set,
+    since ``reached_t(s)`` is finite iff some surviving r (pruned ones are ``-inf``) moves to s
+    with nonzero probability. Storing delta_t from inside the loop was measured ~8% faster
+    (S = 46, N = 32) than recomputing it for all t afterwards from stored relaxed scores.
+    Back-pointers are not stored: on the way back the source of the decoded state at t is
+    recomputed as argmax_r delta_{t-1}(r) + log A(r, s_t), so the result is identical to a
+    stored-back-pointer Viterbi.
 
     Returns the path, its log-score and the hypothesis sets of steps 1 .. T-1 (meaningless
     past ``length``).
@@ -278,14 +279,13 @@ def _sequential(
         new, best = _prune(reached + lik, log_g, axis=0)
         valid = t < length
         carry = jnp.where(valid, new, delta), jnp.where(valid, offset + best, offset)
-        return carry, reached
+        return carry, (new, reached > -jnp.inf)
 
     initial = jnp.expand_dims(log_initial, tuple(range(1, log_likelihood.ndim - 1)))
     first = _prune(initial + log_likelihood[0], log_g, axis=0)
-    (last_delta, offset), reached = lax.scan(
+    (last_delta, offset), (later, reached) = lax.scan(
         forward, first, (log_likelihood[1:], steps), unroll=_UNROLL
     )
-    later, _ = _prune(reached[:-1] + log_likelihood[1:-1], log_g, axis=1)
     deltas = jnp.concatenate([first[0][None], later])[: num_steps - 1]  # delta_0 .. delta_{T-2}
     last = first_argmax(last_delta, axis=0)
 
@@ -296,7 +296,7 @@ def _sequential(
 
     _, earlier = lax.scan(backward, last, (deltas, steps), reverse=True)
     path = jnp.concatenate([earlier, last[None]])
-    return path, offset + jnp.max(last_delta, axis=0), reached > -jnp.inf
+    return path, offset + jnp.max(last_delta, axis=0), reached
 
 
 def _maxplus_combine(early: tuple[Array, Array], late: tuple[Array, Array]):
@@ -357,10 +357,15 @@ def _pad_states(
     (``jaxpose.kernels.maxplus``) runs fastest on such sizes (measured ~2x at S = 46 -> 48).
     """
     pad = -log_initial.shape[0] % _STATE_MULTIPLE
-    return (jnp.pad(log_initial, (0, pad), constant_values=-jnp.inf),
-            jnp.pad(log_transition, ((0, pad), (0, pad)), constant_values=-jnp.inf),
-            jnp.pad(log_likelihood, [(0, 0)] * (log_likelihood.ndim - 1) + [(0, pad)],
-                    constant_values=-jnp.inf))
+    return (
+        jnp.pad(log_initial, (0, pad), constant_values=-jnp.inf),
+        jnp.pad(log_transition, ((0, pad), (0, pad)), constant_values=-jnp.inf),
+        jnp.pad(
+            log_likelihood,
+            [(0, 0)] * (log_likelihood.ndim - 1) + [(0, pad)],
+            constant_values=-jnp.inf,
+        ),
+    )
 
 
 def _decode_one(
@@ -423,16 +428,22 @@ def _decode_batch(
     schedule: str,
 ) -> Decoding:
     num_states = log_initial.shape[0]
-    if (schedule == "sequential" and not isinstance(transitions, SparseTransitions)
-            and num_states + -num_states % _STATE_MULTIPLE <= _COLUMNS_MAX_STATES
-            and log_likelihood.shape[0] >= _COLUMNS_MIN_BATCH):
+    if (
+        schedule == "sequential"
+        and not isinstance(transitions, SparseTransitions)
+        and num_states + -num_states % _STATE_MULTIPLE <= _COLUMNS_MAX_STATES
+        and log_likelihood.shape[0] >= _COLUMNS_MIN_BATCH
+    ):
         # batch-minor: (T, S, N) likelihoods, all N sequences in each max-plus step
         padded_initial, padded_transition, padded_likelihood = _pad_states(
             log_initial, transitions, log_likelihood
         )
         path, log_score, reached = _sequential(
-            padded_initial, padded_transition, jnp.transpose(padded_likelihood, (1, 2, 0)),
-            log_g, lengths,
+            padded_initial,
+            padded_transition,
+            jnp.transpose(padded_likelihood, (1, 2, 0)),
+            log_g,
+            lengths,
         )
         path, log_score, visited, fraction = _decoding(
             log_initial, path, log_score, reached[:, :num_states], lengths
@@ -467,7 +478,10 @@ def _check_transitions(log_transition: object, dims: dict) -> Transitions:
     if not isinstance(log_transition, SparseTransitions):
         return _check_log("log_transition", log_transition, ("S", "S"), dims)
     predecessors = check_array(
-        "log_transition.predecessors", log_transition.predecessors, ("S", "B"), dims=dims,
+        "log_transition.predecessors",
+        log_transition.predecessors,
+        ("S", "B"),
+        dims=dims,
         dtype="int",
     )
     if _outside(predecessors, 0, dims["S"] - 1):
@@ -492,7 +506,14 @@ def _check_inputs(log_initial, log_transition, log_likelihood, prune, schedule, 
             "prune: beam pruning is sequential by nature; use schedule='sequential' "
             "(the associative schedule needs prune=0)"
         )
-    log_g = jnp.log(jnp.asarray(prune, dtype=log_likelihood.dtype))
+    # log G in float64 on the host when G is concrete: G below float32's smallest normal
+    # (~1.2e-38, log G = -87 nats) still prunes, as log-likelihoods of whole images need
+    log_g = (
+        jnp.asarray(np.log(np.float64(prune)) if float(prune) > 0 else -np.inf,
+                    dtype=log_likelihood.dtype)
+        if concrete
+        else jnp.log(jnp.asarray(prune, dtype=log_likelihood.dtype))
+    )  # fmt: skip
     return log_initial, transitions, log_likelihood, log_g, dims
 
 
@@ -576,8 +597,9 @@ def max_sum_batch(
         log_initial, log_transition, log_likelihood, prune, schedule, batched=True
     )
     lengths = _check_lengths("lengths", lengths, ("N",), dims)
-    return _decode_batch(log_initial, transitions, log_likelihood, log_g, lengths,
-                         schedule=schedule)
+    return _decode_batch(
+        log_initial, transitions, log_likelihood, log_g, lengths, schedule=schedule
+    )
 
 
 # ----------------------------------------------------------------------------- estimation
@@ -624,9 +646,7 @@ def _estimate(
     totals = counts.sum(axis=1, keepdims=True)
     absorbing = jnp.eye(num_states, dtype=dtype)
     probs = jnp.where(totals > 0, counts / jnp.where(totals > 0, totals, 1.0), absorbing)
-    return TransitionEstimate(
-        jnp.log(initial / initial.sum()), jnp.log(probs), initial, counts
-    )
+    return TransitionEstimate(jnp.log(initial / initial.sum()), jnp.log(probs), initial, counts)
 
 
 def estimate_transitions(
@@ -671,8 +691,10 @@ def estimate_transitions(
             raise ValueError("lengths: only used with a padded array, not a list of sequences")
         if len(sequences) == 0:
             raise ValueError("sequences: expected at least one sequence")
-        rows = [np.asarray(check_array(f"sequences[{i}]", s, (None,), dtype="int"))
-                for i, s in enumerate(sequences)]
+        rows = [
+            np.asarray(check_array(f"sequences[{i}]", s, (None,), dtype="int"))
+            for i, s in enumerate(sequences)
+        ]
         lengths = np.array([len(r) for r in rows])
         states = np.zeros((len(rows), lengths.max()), dtype=np.int32)
         for row, seq in zip(states, rows, strict=True):
@@ -688,5 +710,6 @@ def estimate_transitions(
         valid = np.arange(labels.shape[1]) < valid_lengths[:, None]
         if np.any(valid & ((labels < 0) | (labels >= num_states))):
             raise ValueError(f"sequences: expected state labels in [0, {num_states})")
-    return _estimate(states, lengths, jnp.asarray(empty_state), num_states=num_states,
-                     smoothing=smoothing)
+    return _estimate(
+        states, lengths, jnp.asarray(empty_state), num_states=num_states, smoothing=smoothing
+    )

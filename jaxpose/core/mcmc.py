@@ -30,6 +30,7 @@ and optionally ``symmetric = True`` (the q-ratio of eq. 6 is then skipped) and
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, NamedTuple
 
@@ -142,7 +143,7 @@ class RandomWalk(eqx.Module):
 
     def sample(self, key: PRNGKeyArray, x: Float[Array, " n"]) -> Float[Array, " n"]:
         """x' = x + scale * eps with eps ~ N(0, I)."""
-        return x + self.scale.astype(x.dtype) * jax.random.normal(key, x.shape, x.dtype)
+        return x + self.scale.astype(x.dtype) * _standard_normal(key, x.shape, x.dtype)
 
     def log_prob(self, x_to: Float[Array, " n"], x_from: Float[Array, " n"]) -> Float[Array, ""]:
         """log N(x_to; x_from, diag(scale^2))."""
@@ -253,21 +254,51 @@ def _check_position(name: str, position: PyTree) -> PyTree:
     return jax.tree.unflatten(treedef, [jnp.asarray(leaf, leaf.dtype) for leaf in leaves])
 
 
+def _words(key: PRNGKeyArray, n: int) -> Array:
+    """``n`` fresh uint32 words of ``key``'s generator, as counter-mode key data of a split.
+
+    With threefry in its partitionable mode (JAX's default) ``jax.random.bits`` xors the two
+    32-bit outputs of each hash into one word, whereas ``jax.random.split`` keeps both as key
+    data: drawing through ``split`` halves the hashes per word (the random-walk step of the
+    ``mcmc`` benchmark, 30-D, ran ~1.25x faster). The words are taken component by component
+    (``key_data(...).T``): the interleaved order made XLA:CPU recompute the hash per consumer
+    (measured 1.8x slower than ``jax.random.normal``).
+    """
+    words_per_key = jax.random.key_data(key).shape[-1]
+    data = jax.random.key_data(jax.random.split(key, -(-n // words_per_key)))
+    return data.T.reshape(-1)[:n]
+
+
 def _move_keys_and_uniforms(
     key: PRNGKeyArray, n: int
 ) -> tuple[Key[Array, " n"], Float[Array, " n"]]:
-    """``n`` proposal keys and ``n`` acceptance uniforms in [0, 1) from one hash of ``key``.
+    """``n`` proposal keys and ``n`` acceptance uniforms in [0, 1) from one split of ``key``.
 
-    Like ``jax.random.split``, new key data are fresh counter-mode words of the key's generator;
-    one more word per sub-step becomes its uniform (24-bit grid), so a step costs one hash call
-    besides the proposal's own draws instead of two (split, then uniform).
+    Each sub-step takes one key's worth of fresh words (``_words``) as its proposal key and one
+    more word as its uniform (24-bit grid), so a step costs one hash call besides the
+    proposal's own draws instead of two (split, then uniform).
     """
     impl = jax.random.key_impl(key)
     words = jax.random.key_data(key).shape[-1]
-    bits = jax.random.bits(key, (n, words + 1), jnp.uint32)
+    bits = _words(key, n * (words + 1)).reshape(words + 1, n).T
     keys = jax.random.wrap_key_data(bits[:, :words], impl=impl)
     uniforms = (bits[:, words] >> 8).astype(jnp.float32) * (1.0 / (1 << 24))
     return keys, uniforms
+
+
+def _standard_normal(key: PRNGKeyArray, shape: tuple[int, ...], dtype) -> Array:
+    """N(0, 1) draws of ``shape`` by the inverse CDF, as ``jax.random.normal``, from ``_words``.
+
+    float32 only: a uniform u in (-1, 1) from the 23 mantissa bits of a word, then
+    sqrt(2) erfinv(u), the transform of ``jax.random.normal``, on half as many hashes. Other
+    dtypes use ``jax.random.normal``.
+    """
+    if jnp.dtype(dtype) != jnp.float32:
+        return jax.random.normal(key, shape, dtype)
+    words = _words(key, math.prod(shape)).reshape(shape)
+    unit = lax.bitcast_convert_type((words >> 9) | jnp.uint32(0x3F800000), jnp.float32) - 1.0
+    lo = np.nextafter(np.float32(-1.0), np.float32(0.0))
+    return np.float32(np.sqrt(2.0)) * lax.erf_inv(jnp.maximum(lo, unit * (1.0 - lo) + lo))
 
 
 def _substep(log_density, unravel, proposal, idx, key, uniform, flat, log_p, temperature):
@@ -492,9 +523,7 @@ def anneal(
     if not callable(step):
         raise ValueError(f"step: expected a callable, got {type(step).__name__}")
     if not isinstance(init_state, MetropolisState):
-        raise ValueError(
-            f"init_state: expected a MetropolisState, got {type(init_state).__name__}"
-        )
+        raise ValueError(f"init_state: expected a MetropolisState, got {type(init_state).__name__}")
     init_state = MetropolisState(
         _check_position("init_state.position", init_state.position),
         jnp.asarray(init_state.log_density, float_dtype()),

@@ -448,3 +448,15 @@ def test_long_sequences_with_large_scores_stay_exact():
         out = max_sum(*as32(log_pi, log_a, log_lik), schedule=schedule)
         np.testing.assert_array_equal(out.path, ref_path)
         np.testing.assert_allclose(out.log_score, ref_score, rtol=RTOL)
+
+
+def test_pruning_below_float32_range_still_prunes():
+    # Image log-likelihoods differ by hundreds of nats, so useful G are below float32's range
+    # (G = 1e-60: log G = -138 nats); G is taken to log space in float64 before the cast.
+    log_pi, log_a, log_lik = random_hmm(64, 30, 40, impossible=0.85, scale=100.0)
+    out = max_sum(*as32(log_pi, log_a, log_lik), prune=1e-60)
+    ref_path, ref_score, ref_visited = numpy_beam_viterbi(log_pi, log_a, log_lik, 1e-60)
+    np.testing.assert_array_equal(out.visited, ref_visited)
+    np.testing.assert_array_equal(out.path, ref_path)
+    exact = max_sum(*as32(log_pi, log_a, log_lik))
+    assert float(out.visited_fraction) < float(exact.visited_fraction)

@@ -98,7 +98,9 @@ def test_tempered_target_is_p_to_one_over_t(gaussian_chains):
 
 def test_bimodal_ks():
     init, step = mcmc.metropolis(mixture_log_density, mcmc.random_walk(2.0))
-    result = run_chains(step, init, overdispersed(CHAINS, 1), jnp.ones(400), thin=50)
+    # 600 steps of burn-in from the overdispersed starts (spread 4, so that chains must cross
+    # between the modes), then 4 draws 50 apart per chain
+    result = run_chains(step, init, overdispersed(CHAINS, 1), jnp.ones(800), thin=50)
     x = tail_samples(result, keep=4)[:, 0]
     assert stats.kstest(x, mixture_cdf).pvalue > 1e-3
     assert abs(np.mean(x < 0) - MIX_W[0]) < 0.03  # mass of the left mode
@@ -159,13 +161,19 @@ def test_annealing_finds_global_maximum():
     frozen = run_chains(step, init, starts, jnp.full(3000, 0.05), thin=100)
     hit = np.linalg.norm(annealed.best_position, axis=1) < 0.1
     assert hit.sum() >= 6, hit
-    assert not np.any(np.linalg.norm(frozen.best_position, axis=1) < 0.5)  # stuck without it
+    # Stuck without it: a cold chain leaves a local maximum only through a rare long jump
+    # straight into a better basin (uphill, so accepted at any temperature). Over 12 seeds each,
+    # both jax.random.normal and the current draws had such an escape in 4-5 runs of 16 chains
+    # and never more than one chain per run, against >= 4 annealed hits in every run.
+    assert np.sum(np.linalg.norm(frozen.best_position, axis=1) < 0.5) <= 1
     best = int(np.argmax(annealed.best_log_density))
     assert np.linalg.norm(annealed.best_position[best]) < 0.05
     assert float(annealed.best_log_density[best]) > -0.5
     np.testing.assert_allclose(
-        jax.vmap(rastrigin_log_density)(annealed.best_position), annealed.best_log_density,
-        rtol=1e-5, atol=1e-4,
+        jax.vmap(rastrigin_log_density)(annealed.best_position),
+        annealed.best_log_density,
+        rtol=1e-5,
+        atol=1e-4,
     )
 
 
@@ -241,6 +249,30 @@ def test_random_walk_log_prob_matches_scipy():
     np.testing.assert_allclose(got, stats.norm.logpdf(x_to, x_from, 0.7).sum(), rtol=1e-5)
 
 
+def test_random_walk_draws_are_standard_normal():
+    # the random walk's own N(0, 1) draws (threefry words through split): marginal KS test and
+    # no correlation between components or with the step's acceptance uniform
+    keys = jax.random.split(jax.random.key(5), 100_000)
+    proposal_keys, uniforms = jax.vmap(lambda k: mcmc._move_keys_and_uniforms(k, 1))(keys)
+    z = jax.vmap(lambda k: mcmc._standard_normal(k, (3,), jnp.float32))(proposal_keys[:, 0])
+    z, uniforms = np.asarray(z), np.asarray(uniforms[:, 0])
+    assert z.dtype == np.float32 and np.all(np.isfinite(z))
+    assert stats.kstest(z.ravel(), "norm").pvalue > 1e-3
+    assert stats.kstest(uniforms, "uniform").pvalue > 1e-3
+    corr = np.corrcoef(np.column_stack([z, uniforms]).T)
+    np.testing.assert_array_less(np.abs(corr[np.triu_indices(4, 1)]), 4 / np.sqrt(z.shape[0]))
+    # other dtypes fall back to jax.random.normal
+    key = jax.random.key(6)
+    half = mcmc._standard_normal(key, (4,), jnp.float16)
+    np.testing.assert_array_equal(half, jax.random.normal(key, (4,), jnp.float16))
+
+
+def test_words_take_both_outputs_of_each_split_hash():
+    key = jax.random.key(7)
+    data = np.asarray(jax.random.key_data(jax.random.split(key, 3)))  # (3, 2)
+    np.testing.assert_array_equal(mcmc._words(key, 5), data.T.ravel()[:5])
+
+
 @pytest.fixture(scope="module")
 def gaussian_sampler():
     return mcmc.metropolis(gaussian_log_density, mcmc.random_walk(1.0))
@@ -261,8 +293,9 @@ def test_trace_best_state_and_thinning(gaussian_sampler):
     lds = np.concatenate([[float(state.log_density)], np.asarray(full.log_densities)])
     assert float(full.best_log_density) == lds.max()
     np.testing.assert_allclose(gaussian_log_density(full.best_position), lds.max(), rtol=1e-6)
-    np.testing.assert_allclose(jax.vmap(gaussian_log_density)(full.positions), full.log_densities,
-                               rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(
+        jax.vmap(gaussian_log_density)(full.positions), full.log_densities, rtol=1e-5, atol=1e-5
+    )
     moved = np.any(np.diff(np.concatenate([state.position[None], full.positions]), axis=0), 1)
     np.testing.assert_allclose(full.acceptance_rate, moved.mean(), atol=1e-6)
 
@@ -302,10 +335,12 @@ def test_pytree_positions_match_flat():
     def split_density(a, b):
         return -0.5 * jnp.sum(a * a) - 0.5 * (b - 1.0) ** 2 / 4.0
 
-    flat_init, flat_step = mcmc.metropolis(lambda x: split_density(x[:2], x[2]),
-                                           mcmc.random_walk(0.8))
-    tree_init, tree_step = mcmc.metropolis(lambda p: split_density(p["a"], p["b"]),
-                                           mcmc.random_walk(0.8))
+    flat_init, flat_step = mcmc.metropolis(
+        lambda x: split_density(x[:2], x[2]), mcmc.random_walk(0.8)
+    )
+    tree_init, tree_step = mcmc.metropolis(
+        lambda p: split_density(p["a"], p["b"]), mcmc.random_walk(0.8)
+    )
     flat = flat_init(jnp.array([1.0, 2.0, 3.0]))
     tree = tree_init({"a": jnp.array([1.0, 2.0]), "b": jnp.array(3.0)})
     for key in jax.random.split(jax.random.key(9), 8):
@@ -345,30 +380,73 @@ def _gaussian_init_step():
         (lambda: mcmc.random_walk(jnp.ones((2, 2))), "scale"),
         (lambda: mcmc.random_walk(-1.0), "scale"),
         (lambda: mcmc.random_walk(jnp.array([1.0, jnp.nan])), "scale"),
-        (lambda: mcmc.metropolis(gaussian_log_density, mcmc.random_walk(jnp.ones(3)))[0](
-            jnp.zeros(2)), "scale"),
+        (
+            lambda: mcmc.metropolis(gaussian_log_density, mcmc.random_walk(jnp.ones(3)))[0](
+                jnp.zeros(2)
+            ),
+            "scale",
+        ),
         (lambda: mcmc.metropolis(gaussian_log_density, object()), "proposal"),
-        (lambda: mcmc.metropolis(gaussian_log_density, mcmc.random_walk(1.0))[0](
-            jnp.array([0.0, jnp.nan])), "position"),
-        (lambda: mcmc.metropolis(lambda x: x, mcmc.random_walk(1.0))[0](jnp.zeros(2)),
-         "log_density"),
-        (lambda: mcmc.metropolis(gaussian_log_density, mcmc.independence(
-            lambda k: jnp.zeros(3), lambda x: 0.0))[0](jnp.zeros(2)), "proposal: sample"),
-        (lambda: mcmc.metropolis(gaussian_log_density, mcmc.independence(
-            lambda k: jnp.zeros(2), lambda x: x))[0](jnp.zeros(2)), "proposal: log_prob"),
-        (lambda: mcmc.metropolis(gaussian_log_density, [mcmc.random_walk(1.0)] * 2,
-                                 blocks=((0, 1), (1,))), "blocks"),
-        (lambda: mcmc.metropolis(gaussian_log_density, [mcmc.random_walk(1.0)] * 2,
-                                 blocks=((0,), (2,)))[0](jnp.zeros(2)), "blocks"),
-        (lambda: mcmc.metropolis(gaussian_log_density, [mcmc.random_walk(1.0)] * 2,
-                                 blocks=((0,), (-1,))), "blocks"),
-        (lambda: mcmc.metropolis(gaussian_log_density, [mcmc.random_walk(1.0)] * 2,
-                                 blocks=((0,), ())), "blocks"),
-        (lambda: mcmc.metropolis(gaussian_log_density, mcmc.random_walk(1.0),
-                                 blocks=((0,), (1,))), "proposal"),
-        (lambda: mcmc.metropolis(gaussian_log_density,
-                                 [mcmc.random_walk(jnp.ones(2)), mcmc.random_walk(1.0)],
-                                 blocks=((0,), (1,)))[0](jnp.zeros(2)), "scale"),
+        (
+            lambda: mcmc.metropolis(gaussian_log_density, mcmc.random_walk(1.0))[0](
+                jnp.array([0.0, jnp.nan])
+            ),
+            "position",
+        ),
+        (
+            lambda: mcmc.metropolis(lambda x: x, mcmc.random_walk(1.0))[0](jnp.zeros(2)),
+            "log_density",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density, mcmc.independence(lambda k: jnp.zeros(3), lambda x: 0.0)
+            )[0](jnp.zeros(2)),
+            "proposal: sample",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density, mcmc.independence(lambda k: jnp.zeros(2), lambda x: x)
+            )[0](jnp.zeros(2)),
+            "proposal: log_prob",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density, [mcmc.random_walk(1.0)] * 2, blocks=((0, 1), (1,))
+            ),
+            "blocks",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density, [mcmc.random_walk(1.0)] * 2, blocks=((0,), (2,))
+            )[0](jnp.zeros(2)),
+            "blocks",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density, [mcmc.random_walk(1.0)] * 2, blocks=((0,), (-1,))
+            ),
+            "blocks",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density, [mcmc.random_walk(1.0)] * 2, blocks=((0,), ())
+            ),
+            "blocks",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density, mcmc.random_walk(1.0), blocks=((0,), (1,))
+            ),
+            "proposal",
+        ),
+        (
+            lambda: mcmc.metropolis(
+                gaussian_log_density,
+                [mcmc.random_walk(jnp.ones(2)), mcmc.random_walk(1.0)],
+                blocks=((0,), (1,)),
+            )[0](jnp.zeros(2)),
+            "scale",
+        ),
     ],
 )
 def test_bad_construction(call, message):
@@ -383,8 +461,12 @@ def test_bad_construction(call, message):
         (lambda: mcmc.independence(1.0, lambda x: x), "sample_fn"),
         (lambda: mcmc.metropolis(3.0, mcmc.random_walk(1.0)), "log_density"),
         (lambda: mcmc.anneal(0, _gaussian_init_step()[1], None, jnp.ones(3)), "key"),
-        (lambda: mcmc.anneal(jax.random.key(0), _gaussian_init_step()[1], jnp.zeros(2),
-                             jnp.ones(3)), "init_state"),
+        (
+            lambda: mcmc.anneal(
+                jax.random.key(0), _gaussian_init_step()[1], jnp.zeros(2), jnp.ones(3)
+            ),
+            "init_state",
+        ),
     ],
 )
 def test_wrong_argument_types(call, message):
@@ -401,18 +483,23 @@ def test_wrong_argument_types(call, message):
         ({"temperatures": jnp.ones((2, 2))}, "temperatures"),
         ({"thin": 0}, "thin"),
         ({"thin": 5}, "thin"),
-        ({"init_state": mcmc.MetropolisState(jnp.array([jnp.nan, 0.0]), jnp.array(0.0))},
-         "init_state"),
+        (
+            {"init_state": mcmc.MetropolisState(jnp.array([jnp.nan, 0.0]), jnp.array(0.0))},
+            "init_state",
+        ),
     ],
 )
 def test_bad_anneal_arguments(gaussian_sampler, kwargs, message):
     init, step = gaussian_sampler
-    args = {"key": jax.random.key(0), "init_state": init(jnp.zeros(2)),
-            "temperatures": jnp.ones(4), "thin": 1}
+    args = {
+        "key": jax.random.key(0),
+        "init_state": init(jnp.zeros(2)),
+        "temperatures": jnp.ones(4),
+        "thin": 1,
+    }
     args.update(kwargs)
     with pytest.raises(ValueError, match=message):
-        mcmc.anneal(args["key"], step, args["init_state"], args["temperatures"],
-                    thin=args["thin"])
+        mcmc.anneal(args["key"], step, args["init_state"], args["temperatures"], thin=args["thin"])
 
 
 @pytest.mark.parametrize("temperature", [0.0, -1.0, float("nan"), jnp.array(-0.5)])
