@@ -2,9 +2,10 @@
 
 Scene: a 240 x 320 overhead frame (the rig of ``shared/data/assembly_rig.md``) with two
 sub-parts on a zero background (the pre-processed image of sec. 5.2), drawn by
-:func:`draw_top_faces`, an exact polygon painter (scikit-image ``draw.polygon``, not jaxpose's
-soft renderer), plus Gaussian noise (sigma 0.05) and a skin-coloured "hand" rectangle that is
-marked missing. Segment centroids: each sub-part's drawn pixels, offset by (3, -2) px.
+:func:`jaxpose.synth.top_faces.draw_top_faces`, an exact polygon painter (scikit-image
+``draw.polygon``, not jaxpose's soft renderer), plus Gaussian noise (sigma 0.05) and a
+skin-coloured "hand" rectangle that is marked missing. Segment centroids: each sub-part's
+drawn pixels, offset by (3, -2) px.
 
 Hypotheses: the true pair of sub-parts and variants (colours swapped, a brick moved); all their
 templates are registered from both centroids with 25 rotations each.
@@ -27,7 +28,6 @@ import jax
 import numpy as np
 from scipy import ndimage
 from scipy.optimize import least_squares
-from skimage.draw import polygon
 from tqdm import tqdm
 
 from benchmarks._timing import best_time, ratio
@@ -39,8 +39,8 @@ from jaxpose.assembly.registration import (
     template_size_px,
 )
 from jaxpose.assembly.state import BlockPlacement
-from jaxpose.render import CAMERA_HEIGHT_MM, FOCAL_PX, BlockBoxes, boxes_from_layout
-from jaxpose.render.templates import footprint_centroid_px
+from jaxpose.render import boxes_from_layout
+from jaxpose.synth.top_faces import draw_top_faces
 
 SHAPE = (240, 320)
 NOISE = 0.05
@@ -51,30 +51,6 @@ _P = BlockPlacement
 PART_A = {4: _P(0.0, 0.0, 0.0, 0), 1: _P(16.0, 0.0, 19.2, 0), 2: _P(-16.0, 16.0, 19.2, 1)}
 PART_B = {5: _P(0.0, 0.0, 0.0, 1), 3: _P(0.0, -16.0, 19.2, 0)}
 TRUE_POSES = np.array([[2.0, 110.3, 130.6], [-0.6, 220.4, 90.2]])  # theta rad, tx, ty px
-
-
-def draw_top_faces(image, depth, boxes: BlockBoxes, pose) -> None:
-    """Paint ``boxes``' top faces into ``image (H, W, 3)`` and ``depth (H, W)`` in place.
-
-    Exact polygons, lowest face first; the template-pixel convention of
-    :mod:`jaxpose.render.templates` (centred on the footprint centroid) placed by ``pose =
-    (theta, tx, ty)`` as in eq. 7. A reference independent of the soft renderer.
-    """
-    centre = np.asarray(footprint_centroid_px(boxes))
-    theta, tx, ty = pose
-    rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
-    for b in np.argsort(np.asarray(boxes.top_mm), kind="stable"):
-        if not boxes.present[b]:
-            continue
-        scale = FOCAL_PX / (CAMERA_HEIGHT_MM - float(boxes.top_mm[b]))
-        hx, hy = np.asarray(boxes.half_size_mm[b], np.float64)
-        ca, sa = np.cos(boxes.angle[b]), np.sin(boxes.angle[b])
-        corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-        xy = corners @ np.array([[ca, sa], [-sa, ca]]) + boxes.centre_mm[b]
-        pix = (xy * [1.0, -1.0] * scale - centre) @ rot.T + [tx, ty]
-        rr, cc = polygon(pix[:, 1], pix[:, 0], image.shape[:2])
-        image[rr, cc] = boxes.colour[b]
-        depth[rr, cc] = boxes.top_mm[b]
 
 
 def make_frame(seed: int = 0):

@@ -17,9 +17,12 @@ table in mm (0 on the background).
 
 **Starts and batching (sec. 5.3.2).** Every template is registered from every segment
 centroid with 25 rotations uniformly spaced on the circle; every (template, segment) pair is an
-independent 25-start problem, and all pairs of all hypotheses of a frame are solved in ONE
-compiled call: a ``vmap`` over the pairs of :func:`jaxpose.core.lsq.multistart_least_squares`
-(Levenberg-Marquardt on optimistix; the paper used scipy's TRF).
+independent 25-start problem, solved in one compiled call per template grid size: a loop over
+the pairs of :func:`jaxpose.core.lsq.multistart_least_squares` (Levenberg-Marquardt on
+optimistix; the paper used scipy's TRF) with the starts of each pair vmapped. Sub-parts repeat
+across a frame's hypotheses, so the scorer registers each distinct one once, on a grid sized
+for it alone (:func:`grid_size_px`, from the fixed :data:`GRID_LADDER`: shapes recur from frame
+to frame), and the distinct sub-parts of one grid size together.
 
 **Scores (eq. 2).** With ``sigma^2`` = 1 (RGB) or 100 (depth) (sec. 5.3.1) and ``N`` the
 present pixel-channels of the whole image, a hypothesis whose sub-parts are pasted at their
@@ -37,8 +40,9 @@ combined RGB-D score is the sum of the two modalities' log-probabilities, each r
 separately (sec. 5.3.2).
 
 Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``SOLVER_OPTIONS``, ``template_size_px``,
-``render_parts``, ``template_offsets``, ``registration_starts``, ``warp_residuals``,
-``Registration``, ``register``, ``assign``, ``HypothesisScores``, ``score_hypotheses``.
+``GRID_LADDER``, ``grid_size_px``, ``render_parts``, ``template_offsets``,
+``registration_starts``, ``warp_residuals``, ``Registration``, ``register``, ``assign``,
+``HypothesisScores``, ``score_hypotheses``.
 """
 
 from __future__ import annotations
@@ -67,6 +71,8 @@ __all__ = [
     "NUM_ROTATIONS",
     "SOLVER_OPTIONS",
     "template_size_px",
+    "GRID_LADDER",
+    "grid_size_px",
     "render_parts",
     "template_offsets",
     "registration_starts",
@@ -86,7 +92,7 @@ SOLVER_OPTIONS: dict[str, Any] = {
     "rtol": 1e-4,
     "atol": 1e-4,
     "max_steps": 100,
-    "early_exit": EarlyExit(patience=5),
+    "early_exit": EarlyExit(patience=10),
     "lower": -np.inf,
     "upper": np.inf,
 }
@@ -94,7 +100,11 @@ SOLVER_OPTIONS: dict[str, Any] = {
 problem's units (px, rad, intensities). The infinite box selects core.lsq's own trust-region
 Levenberg-Marquardt (scipy ``trf``'s radius rules, 3 x 3 normal equations, no box active),
 about 4x faster per frame on CPU than optimistix's ``LevenbergMarquardt`` on this problem
-(``benchmarks/assembly/registration.py``), with the same best costs."""
+(``benchmarks/assembly/registration.py``), with the same best costs. A patience of 10 stalled
+steps: with 5, the best start of a problem whose Gauss-Newton steps are short (sharp template
+edges) stopped on a plateau 0.1% above scipy's minimum; with 10 every best cost of the benchmark
+frame is within 1e-4 of scipy's at about the same run time (dominated starts, rule 3, are what
+ends most starts)."""
 
 
 def template_size_px(
@@ -127,6 +137,24 @@ def template_size_px(
         radius = max(radius, float(np.max(dist[np.asarray(boxes.present)])))
     size = 2 * (int(np.ceil(radius)) + margin_px) + 1
     return int(-(-size // multiple) * multiple)
+
+
+GRID_LADDER = (24, 32, 48, 64, 96, 128, 192, 256)
+"""Template grid sides (px) of :func:`grid_size_px`: few sizes, so the scorer's buckets (and
+their compiled shapes) recur from frame to frame."""
+
+
+def grid_size_px(boxes: BlockBoxes) -> int:
+    """The smallest :data:`GRID_LADDER` side that holds ``boxes``' template at any rotation
+    (:func:`template_size_px`); beyond the ladder, that size rounded up to a multiple of 64.
+
+    The grid of a sub-part depends on the sub-part alone, so its registration (and every
+    hypothesis score built from it) does not depend on which other hypotheses are scored.
+    """
+    if not isinstance(boxes, BlockBoxes):
+        raise ValueError(f"boxes: expected a BlockBoxes, got {type(boxes).__name__}")
+    size = template_size_px([boxes])
+    return next((s for s in GRID_LADDER if s >= size), -(-size // 64) * 64)
 
 
 def render_parts(parts: Sequence[BlockBoxes], size: int, modality: str) -> Float[Array, "T S S C"]:
@@ -212,20 +240,57 @@ class Registration(NamedTuple):
     num_steps: Int[Array, "T K R"]
 
 
-@jax.jit
-def _register_all(image, present, templates, offsets, starts) -> Registration:
-    """One compiled call: every template (T) x segment (K) problem, R starts each."""
+def _capacity(n: int) -> int:
+    """``n`` rounded up to a power of two: few distinct compiled shapes across frames."""
+    return 1 << max(n - 1, 0).bit_length()
 
-    def one(template, start):
+
+@jax.jit
+def _register_pairs(image, present, templates, offsets, starts, template_of, start_of, count):
+    """The problems ``(templates[template_of[p]], starts[start_of[p]])`` for ``p < count``.
+
+    One compiled call for a whole frame. The problems run one after the other in a loop with
+    a traced trip count ``count`` (padding rows of the index arrays cost nothing): a vmapped
+    batch of problems steps until the slowest start of *all* of them has stopped (computing
+    every finished one meanwhile), whereas here each problem stops with its own slowest start,
+    measured 2.4x faster per frame on CPU; each problem's R starts stay vmapped.
+    """
+    num_rotations = starts.shape[1]
+
+    def body(p, out):
+        template, start = templates[template_of[p]], starts[start_of[p]]
         args = (image, present, template, offsets)
         res = multistart_least_squares(warp_residuals, start, args, **SOLVER_OPTIONS)
-        pose = res.best_value
-        values, weight = _sample(pose, image, present, offsets)
+        values, weight = _sample(res.best_value, image, present, offsets)
         sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
-        return pose, 2 * res.best_cost, sse_zero, res.num_steps
+        new = (res.best_value, 2 * res.best_cost, sse_zero, res.num_steps)
+        return tuple(o.at[p].set(v) for o, v in zip(out, new, strict=True))
 
-    per_segment = jax.vmap(one, in_axes=(None, 0))
-    return Registration(*jax.vmap(per_segment, in_axes=(0, None))(templates, starts))
+    size = template_of.shape[0]
+    dtype = image.dtype
+    out = (
+        jnp.zeros((size, 3), dtype),
+        jnp.zeros(size, dtype),
+        jnp.zeros(size, dtype),
+        jnp.zeros((size, num_rotations), jnp.int32),
+    )
+    return jax.lax.fori_loop(0, count, body, out)
+
+
+def _register_all(image, present, templates, offsets, starts) -> Registration:
+    """Every template (T) x segment (K) problem, R starts each, in one compiled call whose
+    array shapes are padded to powers of two (:func:`_capacity`)."""
+    num_t, num_k = templates.shape[0], starts.shape[0]
+    cap_t, cap_k = _capacity(num_t), _capacity(num_k)
+    templates = jnp.pad(templates, ((0, cap_t - num_t), (0, 0), (0, 0)))
+    starts = jnp.pad(starts, ((0, cap_k - num_k), (0, 0), (0, 0)))
+    template_of, start_of = np.divmod(np.arange(cap_t * cap_k), num_k)
+    out = _register_pairs(image, present, templates, offsets, starts,
+                          np.minimum(template_of, cap_t - 1).astype(np.int32),
+                          start_of.astype(np.int32), num_t * num_k)  # fmt: skip
+    count = num_t * num_k
+    shapes = ((num_t, num_k, 3), (num_t, num_k), (num_t, num_k), (num_t, num_k, -1))
+    return Registration(*(f[:count].reshape(shape) for f, shape in zip(out, shapes, strict=True)))
 
 
 def _check_image(image: Any, missing: Any) -> tuple[Array, Array]:
@@ -258,8 +323,9 @@ def register(
         num_rotations: rotation starts per centroid.
 
     Returns:
-        A :class:`Registration`. Compiled once per shape: a second frame with the same
-        ``(H, W, C, T, S, K, R)`` does not trace again.
+        A :class:`Registration`. One compiled call; template and segment counts are padded
+        to powers of two, so a frame with the same ``(H, W, C, S, R)`` and counts in the same
+        power-of-two ranges does not trace again.
 
     Raises:
         ValueError: naming the argument, on wrong shapes, NaN/inf, a non-bool ``missing``,
@@ -344,39 +410,65 @@ class HypothesisScores(NamedTuple):
     poses: list[np.ndarray]
 
 
+def _part_key(boxes: BlockBoxes) -> tuple:
+    """A hashable key equal for equal sub-parts (every field's dtype, shape and bytes)."""
+    return tuple((a.dtype.str, a.shape, a.tobytes()) for a in map(np.asarray, boxes))
+
+
+def _register_distinct(image, missing, parts, centroids, modality, num_rotations):
+    """Gains ``(D, K)`` and poses ``(D, K, 3)`` of distinct ``parts``, one compiled
+    :func:`register` call per grid size (:func:`grid_size_px`)."""
+    gain = np.zeros((len(parts), len(centroids)))
+    pose = np.zeros((len(parts), len(centroids), 3))
+    buckets: dict[int, list[int]] = {}
+    for i, boxes in enumerate(parts):
+        buckets.setdefault(grid_size_px(boxes), []).append(i)
+    for size, members in sorted(buckets.items()):
+        templates = render_parts([parts[i] for i in members], size, modality)
+        reg = register(image, missing, templates, centroids, num_rotations=num_rotations)
+        gain[members] = np.asarray(reg.sse_zero - reg.sse, np.float64)
+        pose[members] = np.asarray(reg.pose)
+    return gain, pose
+
+
 def _score_modality(image, missing, hypotheses, centroids, modality, num_rotations):
-    parts = [boxes for hyp in hypotheses for boxes in hyp]
     image, present = _check_image(image, missing)
     sigma2 = SIGMA2[modality]
     num = float(np.asarray(present).sum()) * image.shape[2]
     e0 = float(np.sum(np.asarray(present)[..., None] * np.asarray(image) ** 2))
     const = -0.5 * num * np.log(2 * np.pi * sigma2)
-    if parts:
-        size = template_size_px(parts)
-        reg = register(
-            image,
-            missing,
-            render_parts(parts, size, modality),
-            centroids,
-            num_rotations=num_rotations,
-        )
-        gain = np.asarray(reg.sse_zero - reg.sse, np.float64)
-        pose_all = np.asarray(reg.pose)
-    log_lik, segments, poses, first = [], [], [], 0
+    # Sub-parts repeat across states (a lone 2x2 is a sub-part of many): register each once.
+    index: dict[tuple, int] = {}
+    parts: list[BlockBoxes] = []
+    which = []  # per hypothesis: the row in ``parts`` of each sub-part
     for hyp in hypotheses:
-        count = len(hyp)
+        rows = []
+        for boxes in hyp:
+            key = _part_key(boxes)
+            if key not in index:
+                index[key] = len(parts)
+                parts.append(boxes)
+            rows.append(index[key])
+        which.append(np.array(rows, int))
+    if parts and len(centroids):
+        gain_all, pose_all = _register_distinct(
+            image, missing, parts, centroids, modality, num_rotations
+        )
+    log_lik, segments, poses = [], [], []
+    for rows_of in which:
+        count = len(rows_of)
         seg = np.full(count, -1)
         pose = np.full((count, 3), np.nan)
         total = 0.0
-        if count:
-            rows, cols = assign(-gain[first : first + count])
+        if count and len(centroids):  # no segment: nothing to assign, every gain is 0
+            gain = gain_all[rows_of]
+            rows, cols = assign(-gain)
             seg[rows] = cols
-            pose[rows] = pose_all[first + rows, cols]
-            total = float(gain[first + rows, cols].sum())
+            pose[rows] = pose_all[rows_of[rows], cols]
+            total = float(gain[rows, cols].sum())
         log_lik.append(-(e0 - total) / (2 * sigma2) + const)
         segments.append(seg)
         poses.append(pose)
-        first += count
     return np.array(log_lik), segments, poses
 
 
@@ -395,7 +487,9 @@ def score_hypotheses(
     Args:
         hypotheses: per hypothesis, the :class:`BlockBoxes` of each sub-part (an empty
             sequence for the empty state).
-        centroids: ``(K, 2)`` centroids ``(x, y)`` px of the segments classified as blocks.
+        centroids: ``(K, 2)`` centroids ``(x, y)`` px of the segments classified as blocks;
+            with ``K = 0`` nothing is registered and every hypothesis scores as the empty
+            scene.
         missing: ``(H, W)`` bool mask of missing (hand) pixels.
         rgb: ``(H, W, 3)`` pre-processed colour image in [0, 1] (for ``"rgb"``/``"combined"``).
         depth: ``(H, W)`` height above the table in mm (for ``"depth"``/``"combined"``).
@@ -403,7 +497,9 @@ def score_hypotheses(
         num_rotations: rotation starts per centroid.
 
     Returns:
-        A :class:`HypothesisScores`; all sub-parts of all hypotheses are registered in one
+        A :class:`HypothesisScores`. Each distinct sub-part (equal :class:`BlockBoxes`) is
+        registered once however many hypotheses share it, on the grid of
+        :func:`grid_size_px`; the distinct sub-parts of one grid size are registered in one
         compiled call per modality.
 
     Raises:
@@ -420,7 +516,7 @@ def score_hypotheses(
     for i, hyp in enumerate(hypotheses):
         if not isinstance(hyp, Sequence) or not all(isinstance(b, BlockBoxes) for b in hyp):
             raise ValueError(f"hypotheses[{i}]: expected a sequence of BlockBoxes")
-    check_array("centroids", centroids, (None, 2))
+    check_array("centroids", centroids, (None, 2), allow_empty=True)
     used = ("rgb", "depth") if modality == "combined" else (modality,)
     images = {"rgb": rgb, "depth": depth}
     for name in used:

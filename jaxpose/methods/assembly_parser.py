@@ -99,7 +99,6 @@ __all__ = [
 
 MODALITIES = ("rgb", "depth", "combined")
 _STAGES = ("plane", "classify", "segment", "register", "decode")
-_OFF_IMAGE = -1.0e4  # centroid of a padding segment: every template sample falls outside
 
 
 class ParserSettings(NamedTuple):
@@ -454,16 +453,6 @@ class VideoScores(NamedTuple):
         )
 
 
-def _padded_centroids(centroids: np.ndarray) -> tuple[np.ndarray, int]:
-    """Centroids padded with off-image ones to a power of two (at least 1), so that frames
-    with different proposal counts share few compiled shapes; a padding segment explains no
-    pixel (its gain is 0), as an unassigned sub-part."""
-    count = len(centroids)
-    size = 1 << max(count - 1, 0).bit_length()
-    pad = np.full((size - count, 2), _OFF_IMAGE, np.float32)
-    return np.concatenate([np.asarray(centroids, np.float32).reshape(-1, 2), pad]), count
-
-
 def _chosen_frames(folder: BlockVideoFolder, frames: str | None) -> np.ndarray:
     check_choice("frames", frames, (None, "keyframes"))
     if frames == "keyframes":
@@ -545,7 +534,6 @@ def score_modalities(
             folder.rgb(f), folder.depth_mm(f), folder.intrinsics.K, model.classifier,
             model.settings,
         )  # fmt: skip
-        centroids, count = _padded_centroids(pre.centroids)
         states = np.flatnonzero(scored[t])
         for base in bases:
             for stage, seconds in pre.timings.items():
@@ -553,7 +541,7 @@ def score_modalities(
             t0 = time.perf_counter()
             scores = score_hypotheses(
                 [hypotheses[s] for s in states],
-                centroids,
+                pre.centroids,
                 pre.missing,
                 rgb=pre.rgb,
                 depth=pre.height,
@@ -563,8 +551,8 @@ def score_modalities(
             timings[base]["register"] += time.perf_counter() - t0
             log_lik[base][t, states] = scores.log_lik
             row = [np.full((len(h), 3), np.nan) for h in hypotheses]
-            for s, seg, pose in zip(states, scores.segments, scores.poses, strict=True):
-                row[s] = np.where((seg >= count)[:, None], np.nan, pose)
+            for s, pose in zip(states, scores.poses, strict=True):
+                row[s] = pose
             poses[base].append(row)
     out = {
         base: VideoScores(chosen, granularity, base, log_lik[base], scored, poses[base],

@@ -4,18 +4,36 @@ import itertools
 
 import numpy as np
 import pytest
+from scipy import ndimage
 from scipy.optimize import least_squares, linear_sum_assignment
 
 import jaxpose.assembly.registration as reg
-from benchmarks.assembly.registration import draw_top_faces, numpy_residual
 from jaxpose.assembly.state import BlockPlacement
 from jaxpose.render import boxes_from_layout
+from jaxpose.synth.top_faces import draw_top_faces
 
 P = BlockPlacement
 SHAPE = (72, 96)
 PART = {4: P(0.0, 0.0, 0.0, 0), 2: P(16.0, 0.0, 19.2, 0)}  # blue 2x2 on a red 2x4
 OTHER = {4: P(0.0, 0.0, 0.0, 0), 1: P(16.0, 0.0, 19.2, 0)}  # the same shape, a green 2x2
 TRUE_POSE = np.array([2.3, 47.4, 35.8])  # > 90 degrees
+
+
+def numpy_residual(params, image, present, template, offsets):
+    """Eq. 7's residual in float64 numpy: scipy.ndimage's bilinear sampling (an independent
+    sampler), zero weight outside the image."""
+    cos, sin = np.cos(params[0]), np.sin(params[0])
+    x = cos * offsets[:, 0] - sin * offsets[:, 1] + params[1]
+    y = sin * offsets[:, 0] + cos * offsets[:, 1] + params[2]
+    h, w = present.shape
+    inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+
+    def sample(channel):
+        return ndimage.map_coordinates(channel, [y, x], order=1, mode="nearest")
+
+    weight = np.where(inside, sample(present), 0.0)
+    values = np.stack([sample(image[..., c]) for c in range(image.shape[-1])], -1)
+    return (weight[:, None] * (values - template)).ravel()
 
 
 def _frame(pose=TRUE_POSE, seed=0, occluder=False):
@@ -114,6 +132,50 @@ def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
     n = rgb.size
     empty = -0.5 * np.sum(rgb**2) - 0.5 * n * np.log(2 * np.pi)
     assert by_rgb.log_lik[2] == pytest.approx(empty, rel=1e-6)
+    # no segment at all: nothing is registered, every hypothesis is the empty scene
+    none = reg.score_hypotheses(hyps, np.zeros((0, 2)), missing, modality="rgb", **kw)
+    np.testing.assert_allclose(none.log_lik, empty, rtol=1e-6)
+    assert none.segments[0].tolist() == [-1] and np.isnan(none.poses[0]).all()
+
+
+def test_scorer_equals_registering_each_hypothesis_on_its_own():
+    """Distinct sub-parts registered once, grouped by grid size, give every hypothesis the
+    score, segments and poses of registering its own sub-parts alone (eq. 2 by hand)."""
+    rgb, _, missing, centroid = _frame()
+    centroids = np.concatenate([centroid, [[20.0, 60.0]]])
+    single = {1: P(0.0, 0.0, 0.0, 0)}  # a lone green 2x2: a smaller grid
+    wide = {4: P(0.0, 0.0, 0.0, 0), 5: P(32.0, 0.0, 0.0, 0)}  # two 2x4s: a larger grid
+    layouts = [[PART], [OTHER], [PART, single], [], [single], [wide, PART], [PART]]
+    hyps = [[boxes_from_layout(p) for p in hyp] for hyp in layouts]
+    assert len({reg.grid_size_px(b) for hyp in hyps for b in hyp}) == 3
+    scores = reg.score_hypotheses(hyps, centroids, missing, rgb=rgb, num_rotations=6)
+    n = rgb.size
+    e0 = np.sum(rgb**2)
+    for h, hyp in enumerate(hyps):
+        total, seg, pose = 0.0, np.full(len(hyp), -1), np.full((len(hyp), 3), np.nan)
+        if hyp:
+            results = [
+                reg.register(
+                    rgb,
+                    missing,
+                    reg.render_parts([b], reg.grid_size_px(b), "rgb"),
+                    centroids,
+                    num_rotations=6,
+                )
+                for b in hyp
+            ]
+            gain = np.stack([np.asarray(r.sse_zero - r.sse, np.float64)[0] for r in results])
+            rows, cols = linear_sum_assignment(-gain)
+            seg[rows] = cols
+            pose[rows] = [
+                np.asarray(results[i].pose[0, k]) for i, k in zip(rows, cols, strict=True)
+            ]
+            total = gain[rows, cols].sum()
+        expected = -0.5 * (e0 - total) - 0.5 * n * np.log(2 * np.pi)
+        assert scores.log_lik[h] == pytest.approx(expected, rel=1e-9)
+        np.testing.assert_array_equal(scores.segments[h], seg)
+        np.testing.assert_allclose(scores.poses[h], pose, rtol=0, atol=1e-6)
+    assert scores.log_lik[0] == scores.log_lik[6]  # the same state scores the same
 
 
 def test_no_retrace_for_a_second_frame_of_the_same_shapes(templates, trace_counter):
