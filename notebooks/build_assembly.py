@@ -11,20 +11,10 @@ with 8 registration rotations instead of 25.
 
 from pathlib import Path
 
-import nbformat
-from nbclient import NotebookClient
+from _builder import Cells
 
-CELLS: list[tuple[str, str]] = []
-
-
-def md(text: str) -> None:
-    """Append a markdown cell."""
-    CELLS.append(("md", text))
-
-
-def code(text: str) -> None:
-    """Append a code cell."""
-    CELLS.append(("code", text))
+NB = Cells()
+md, code = NB.md, NB.code
 
 
 md(
@@ -68,7 +58,7 @@ from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods import assembly_parser as parser
 from jaxpose.synth import blocks
 from jaxpose.synth.block_video_io import read_block_video
-from jaxpose.vision.pixel_classifier import BACKGROUND, BLOCKS, HANDS, classify_pixels
+from jaxpose.vision.pixel_classifier import BLOCKS, HANDS, classify_pixels
 from jaxpose.vision.plane import (
     fit_table_plane,
     foreground_mask,
@@ -473,26 +463,5 @@ code("""scratch.cleanup()""")
 NOTEBOOK = Path(__file__).with_name("assembly.ipynb")
 
 
-def build(path: Path = NOTEBOOK) -> None:
-    """Execute the cells in a fresh kernel and write the notebook with its outputs."""
-    nb = nbformat.v4.new_notebook()
-    nb.cells = [
-        nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src)
-        for kind, src in CELLS
-    ]
-    nb.metadata["kernelspec"] = {
-        "name": "python3",
-        "display_name": "Python 3",
-        "language": "python",
-    }
-    client = NotebookClient(
-        nb, timeout=1200, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
-    )
-    client.execute()
-    tmp = path.with_suffix(".ipynb.tmp")
-    nbformat.write(nb, tmp)
-    tmp.replace(path)
-
-
 if __name__ == "__main__":
-    build()
+    NB.build(NOTEBOOK)

@@ -8,20 +8,10 @@ it) the same cells run with fewer samples and frames and smaller images.
 
 from pathlib import Path
 
-import nbformat
-from nbclient import NotebookClient
+from _builder import Cells
 
-CELLS: list[tuple[str, str]] = []
-
-
-def md(text: str) -> None:
-    """Append a markdown cell."""
-    CELLS.append(("md", text))
-
-
-def code(text: str) -> None:
-    """Append a code cell."""
-    CELLS.append(("code", text))
+NB = Cells()
+md, code = NB.md, NB.code
 
 
 md(
@@ -736,26 +726,5 @@ fig.tight_layout()"""
 NOTEBOOK = Path(__file__).with_name("body_and_world.ipynb")
 
 
-def build(path: Path = NOTEBOOK) -> None:
-    """Execute the cells in a fresh kernel and write the notebook with its outputs."""
-    nb = nbformat.v4.new_notebook()
-    nb.cells = [
-        nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src)
-        for kind, src in CELLS
-    ]
-    nb.metadata["kernelspec"] = {
-        "name": "python3",
-        "display_name": "Python 3",
-        "language": "python",
-    }
-    client = NotebookClient(
-        nb, timeout=1200, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
-    )
-    client.execute()
-    tmp = path.with_suffix(".ipynb.tmp")
-    nbformat.write(nb, tmp)
-    tmp.replace(path)
-
-
 if __name__ == "__main__":
-    build()
+    NB.build(NOTEBOOK)

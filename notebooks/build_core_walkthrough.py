@@ -6,8 +6,7 @@ notebooks/build_core_walkthrough.py`` rebuilds the executed notebook with its fi
 
 from pathlib import Path
 
-import nbformat
-from nbclient import NotebookClient
+from _builder import Cells
 
 CELLS = [
     ("md", """# jaxpose core walkthrough
@@ -146,18 +145,7 @@ plt.title("annealed chains (4 of 64) and the best state");"""),
 NOTEBOOK = Path(__file__).with_name("core_walkthrough.ipynb")
 
 
-def build(path: Path = NOTEBOOK) -> None:
-    nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_markdown_cell(src) if kind == "md" else
-                nbformat.v4.new_code_cell(src) for kind, src in CELLS]
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    NotebookClient(nb, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": str(path.parent)}}).execute()
-    tmp = path.with_suffix(".ipynb.tmp")
-    nbformat.write(nb, tmp)
-    tmp.replace(path)
-
-
 if __name__ == "__main__":
-    build()
+    NB = Cells()
+    NB.cells = CELLS
+    NB.build(NOTEBOOK, timeout=600)
