@@ -5,33 +5,40 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
-__all__ = ["atomic_savez", "check_new_folder", "staged_folder"]
+__all__ = ["atomic_write", "atomic_savez", "check_new_folder", "staged_folder"]
 
 
-def atomic_savez(
-    path: str | os.PathLike, arrays: dict[str, np.ndarray], *, compressed: bool = True
-) -> Path:
-    """Write ``arrays`` to the ``.npz`` file ``path`` under a temporary sibling name, then rename
-    it over ``path`` (readable by all: 0644); on any failure the temporary file is removed and
-    ``path`` is untouched. Returns ``path``."""
+def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -> Path:
+    """Call ``write(file)`` on a temporary sibling of ``path``, then rename it over ``path``
+    (readable by all: 0644); on any failure the temporary file is removed and ``path`` is
+    untouched. Returns ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            (np.savez_compressed if compressed else np.savez)(f, **arrays)
+            write(f)
         os.chmod(tmp, 0o644)  # mkstemp creates 0600
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
         raise
     return path
+
+
+def atomic_savez(
+    path: str | os.PathLike, arrays: dict[str, np.ndarray], *, compressed: bool = True
+) -> Path:
+    """:func:`atomic_write` of ``arrays`` as the ``.npz`` file ``path``."""
+    save = np.savez_compressed if compressed else np.savez
+    return atomic_write(path, lambda f: save(f, **arrays))
 
 
 def check_new_folder(name: str, out: str | os.PathLike) -> Path:

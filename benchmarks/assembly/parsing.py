@@ -26,11 +26,15 @@ Protocol (sec. 6.1):
 * Fig. 8 (``pruning``): the same decodes for a sweep of the pruning coefficient G, with the
   mean share of the state space in the hypothesis sets (``visited_frac``).
 
-Every keyframe's states are registered once per modality, over the union state space (the
-full child set's), and each fold decodes the columns of its own states: a state's score does
+Every keyframe's states are registered once per modality (``settings.coarse_to_fine``, the
+default coarse-to-fine search of ``jaxpose.assembly.registration``), over the union state space
+(the full child set's), and each fold decodes the columns of its own states: a state's score does
 not depend on the rest of the space (eq. 2 with the Hungarian assignment per hypothesis). Only
 states reachable from the empty state are registered (``reachable_only``), which does not change
-any decode at any G.
+any decode at any G. Each video's scores are cached as soon as they are computed
+(``_scores.py``), so an interrupted run resumes where it stopped (``register_s_per_keyframe``
+is from the timings stored with the scores, whichever run computed them). ``python -m
+benchmarks.assembly.parsing --kinds controlled`` runs Table 1 alone.
 """
 
 from __future__ import annotations
@@ -42,14 +46,15 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
+from benchmarks.assembly._scores import cached_keyframe_scores
 from benchmarks.assembly._videos import open_set, video_set
+from jaxpose._io import atomic_write
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods.assembly_parser import (
     MODALITIES,
     AssemblyModel,
     ParserSettings,
     decode,
-    score_modalities,
 )
 from jaxpose.synth.blocks import state_sequence, video_plan
 
@@ -88,15 +93,18 @@ def _score_all(model: AssemblyModel, folders, desc: str) -> tuple[list[dict], fl
     """Keyframe scores of every video in every modality; registration seconds; keyframes."""
     out, seconds, keyframes = [], 0.0, 0
     for folder in tqdm(folders, desc=desc, unit="video"):
-        scores = score_modalities(model, folder, frames="keyframes")
+        scores = cached_keyframe_scores(model, folder)
         out.append(scores)
         seconds += scores["combined"].timings["register"]
         keyframes += len(scores["combined"].frames)
     return out, seconds, keyframes
 
 
-def run(quick: bool = False) -> dict:
-    """Tables 1-2 and the Fig. 8 sweep; see the module docstring."""
+def run(quick: bool = False, kinds: tuple[str, ...] = ("controlled", "child")) -> dict:
+    """Tables 1-2 and the Fig. 8 sweep (``kinds`` selects the tables); module docstring."""
+    for kind in kinds:
+        if kind not in ("controlled", "child"):
+            raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
     size = QUICK if quick else FULL
     start = time.perf_counter()
     controlled = open_set(video_set("controlled", size["controlled"], CONTROLLED_SEED, quick=quick))
@@ -112,25 +120,28 @@ def run(quick: bool = False) -> dict:
         smoothing="none",
     )  # fmt: skip
     folds = []
-    for i in tqdm(range(len(child)), desc="train folds", unit="fold"):
+    for i in tqdm(range(len(child)) if "child" in kinds else (), desc="train folds", unit="fold"):
         fold = AssemblyModel.train(
             child[:i] + child[i + 1 :], key, settings=settings, classifier=full.classifier,
             sequences=scripts,
         )  # fmt: skip
         folds.append((fold, [union.index(s) for s in fold.space.states]))
 
-    controlled_scores, c_seconds, c_frames = _score_all(table1_model, controlled, "controlled")
-    child_scores, k_seconds, k_frames = _score_all(full, child, "child")
+    videos = {"controlled": (table1_model, controlled), "child": (full, child)}
+    scores, seconds, frames = {}, {}, {}
+    for kind in kinds:
+        scores[kind], seconds[kind], frames[kind] = _score_all(*videos[kind], kind)
     truths = {"controlled": [_truth(f) for f in controlled], "child": [_truth(f) for f in child]}
 
     def decodes(kind: str, modality: str) -> list:
         if kind == "controlled":
-            return [(table1_model, s[modality]) for s in controlled_scores]
+            return [(table1_model, s[modality]) for s in scores[kind]]
         return [(fold, s[modality].select(index))
-                for (fold, index), s in zip(folds, child_scores, strict=True)]  # fmt: skip
+                for (fold, index), s in zip(folds, scores[kind], strict=True)]  # fmt: skip
 
-    result: dict = {"controlled": {}, "child": {}, "pruning": {"controlled": [], "child": []}}
-    for kind in ("controlled", "child"):
+    result: dict = {kind: {} for kind in kinds}
+    result["pruning"] = {kind: [] for kind in kinds}
+    for kind in kinds:
         for modality in MODALITIES:
             metrics, _ = _evaluate(decodes(kind, modality), truths[kind], 0.0)
             result[kind][modality] = metrics
@@ -153,9 +164,27 @@ def run(quick: bool = False) -> dict:
         "controlled_videos": len(controlled),
         "child_videos": len(child),
         "child_sequences": len(child) + len(scripts),
-        "keyframes": {"controlled": c_frames, "child": k_frames},
+        "keyframes": frames,
         "num_rotations": settings.num_rotations,
-        "register_s_per_keyframe": (c_seconds + k_seconds) / max(c_frames + k_frames, 1),
+        "coarse_to_fine": settings.coarse_to_fine,
+        "register_s_per_keyframe": sum(seconds.values()) / max(sum(frames.values()), 1),
         "total_s": time.perf_counter() - start,
     }
     return result
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+
+    cli = argparse.ArgumentParser(description="Tables 1-2 and Fig. 8 of paper 003 alone.")
+    cli.add_argument("--quick", action="store_true")
+    cli.add_argument("--kinds", nargs="+", default=["controlled", "child"],
+                     choices=["controlled", "child"])  # fmt: skip
+    cli.add_argument("--json", help="write the result here")
+    options = cli.parse_args()
+    out = run(quick=options.quick, kinds=tuple(options.kinds))
+    text = json.dumps(out, indent=2)
+    print(text)
+    if options.json:
+        atomic_write(options.json, lambda f: f.write(text.encode()))

@@ -11,7 +11,9 @@ Hypotheses: the true pair of sub-parts and variants (colours swapped, a brick mo
 templates are registered from both centroids with 25 rotations each.
 
 * jaxpose: :func:`jaxpose.assembly.registration.register`, every (template, segment) problem of
-  the frame in one compiled call.
+  the frame in one compiled call; top-level fields with every start at full resolution (the
+  search of sec. 5.3.2, the same problems as scipy's), ``coarse_to_fine`` with the default
+  coarse level first.
 * scipy: ``least_squares(method="trf")`` looping over every problem and start on the same
   residual in numpy (``scipy.ndimage.map_coordinates(order=1, mode="nearest")`` for the image
   and the present-pixel mask), scipy's default 2-point Jacobian and tolerances.
@@ -94,74 +96,91 @@ def numpy_residual(params, image, present, template, offsets):
     return (weight[:, None] * (values - template)).ravel()
 
 
-def run(quick: bool = False) -> dict:
-    """Time jaxpose and scipy TRF on one frame's registration problems."""
-    rgb, _, missing, centroids = make_frame()
-    parts = [boxes_from_layout(p) for hyp in hypotheses(quick) for p in hyp]
-    size = template_size_px(parts)
-    templates = render_parts(parts, size, "rgb")
-    bar = tqdm(total=2, desc="assembly/registration", leave=False)
+def _numpy_costs(poses, rgb, present, flat, offsets) -> np.ndarray:
+    """``(T, K)`` float64 numpy cost ``0.5 sum r^2`` of each problem at ``poses (T, K, 3)``."""
+    poses = np.asarray(poses, np.float64)
+    return np.array([[0.5 * np.sum(numpy_residual(pose, rgb, present, flat[t], offsets) ** 2)
+                      for pose in poses[t]] for t in range(len(flat))])  # fmt: skip
+
+
+def _time_ours(rgb, missing, templates, centroids, coarse_to_fine: bool, repeats: int):
+    """(first call s, best of ``repeats`` s, Registration) of one jaxpose strategy."""
 
     def ours():
-        return jaxpose_register(rgb, missing, templates, centroids)
+        return jaxpose_register(rgb, missing, templates, centroids, coarse_to_fine=coarse_to_fine)
 
     t0 = time.perf_counter()
     result = jax.block_until_ready(ours())
     first_s = time.perf_counter() - t0
-    jaxpose_s = best_time(ours, repeats=1 if quick else 3, warmup=False)
-    bar.update()
+    return first_s, best_time(ours, repeats=repeats, warmup=False), result
+
+
+def _pose_errors(result) -> list[tuple[float, float]]:
+    """(degrees, px) error of the true sub-parts' poses at their own segments."""
+    poses = (np.asarray(result.pose[0, 0], np.float64), np.asarray(result.pose[1, 1], np.float64))
+    return [
+        (np.degrees(abs((p[0] - q[0] + np.pi) % (2 * np.pi) - np.pi)),
+         float(np.linalg.norm(p[1:] - q[1:])))
+        for p, q in zip(poses, TRUE_POSES, strict=True)
+    ]  # fmt: skip
+
+
+def run(quick: bool = False) -> dict:
+    """Time jaxpose (both strategies) and scipy TRF on one frame's registration problems.
+
+    The top-level fields are the strategy of sec. 5.3.2 (every start at full resolution,
+    ``coarse_to_fine=False``), which solves exactly scipy's problems; ``coarse_to_fine`` holds
+    the same fields for the default strategy of ``jaxpose.assembly.registration`` (coarse
+    level first, :data:`~jaxpose.assembly.registration.REFINE_STARTS` refined), whose best
+    costs can be lower or higher than scipy's from the same starts.
+    """
+    rgb, _, missing, centroids = make_frame()
+    parts = [boxes_from_layout(p) for hyp in hypotheses(quick) for p in hyp]
+    size = template_size_px(parts)
+    templates = render_parts(parts, size, "rgb")
+    repeats = 1 if quick else 3
+    bar = tqdm(total=3, desc="assembly/registration", leave=False)
+    runs = {}
+    for coarse_to_fine in (False, True):
+        runs[coarse_to_fine] = _time_ours(rgb, missing, templates, centroids, coarse_to_fine,
+                                          repeats)  # fmt: skip
+        bar.update()
 
     present = (~missing).astype(np.float64)
     offsets = np.asarray(template_offsets(size), np.float64)
     flat = np.asarray(templates, np.float64).reshape(len(parts), -1, 3)
     starts = np.asarray(registration_starts(centroids), np.float64)
-    scipy_best = np.zeros((len(parts), len(centroids), 3))
     scipy_cost = np.zeros((len(parts), len(centroids)))
     t0 = time.perf_counter()
     for t in range(len(parts)):
         args = (rgb, present, flat[t], offsets)
         for k in range(len(centroids)):
             fits = [least_squares(numpy_residual, s, method="trf", args=args) for s in starts[k]]
-            best = min(fits, key=lambda r: r.cost)
-            scipy_best[t, k], scipy_cost[t, k] = best.x, best.cost
+            scipy_cost[t, k] = min(fit.cost for fit in fits)
     scipy_s = time.perf_counter() - t0
     bar.update()
     bar.close()
 
-    ours_cost = np.array(
-        [
-            [
-                0.5
-                * np.sum(
-                    numpy_residual(
-                        np.asarray(result.pose[t, k], np.float64), rgb, present, flat[t], offsets
-                    )
-                    ** 2
-                )
-                for k in range(len(centroids))
-            ]
-            for t in range(len(parts))
-        ]
-    )
-    pose_a = np.asarray(result.pose[0, 0], np.float64)
-    pose_b = np.asarray(result.pose[1, 1], np.float64)
-    errors = [
-        (
-            np.degrees(abs((p[0] - q[0] + np.pi) % (2 * np.pi) - np.pi)),
-            float(np.linalg.norm(p[1:] - q[1:])),
-        )
-        for p, q in zip((pose_a, pose_b), TRUE_POSES, strict=True)
-    ]
+    def fields(first_s, seconds, result):
+        ours_cost = _numpy_costs(result.pose, rgb, present, flat, offsets)
+        return {
+            "jaxpose_s": seconds,
+            "jaxpose_compile_s": first_s - seconds,
+            "speedup_vs_scipy": ratio(scipy_s, seconds),
+            "cost_ratio": float(np.max(ours_cost / scipy_cost)),
+            "cost_ratio_min": float(np.min(ours_cost / scipy_cost)),
+            "cost_ratio_total": float(ours_cost.sum() / scipy_cost.sum()),
+            "jaxpose_steps_max": int(np.max(result.num_steps)),
+            "true_pose_errors_deg_px": _pose_errors(result),
+        }
+
+    coarse = fields(*runs[True])
+    coarse["coarse_steps_max"] = int(np.max(runs[True][2].coarse_steps))
     return {
         "num_problems": int(len(parts) * len(centroids)),
         "num_starts": int(starts.shape[1]),
         "template_px": size,
-        "jaxpose_s": jaxpose_s,
-        "jaxpose_compile_s": first_s - jaxpose_s,
         "scipy_trf_s": scipy_s,
-        "speedup_vs_scipy": ratio(scipy_s, jaxpose_s),
-        "cost_ratio": float(np.max(ours_cost / scipy_cost)),
-        "cost_ratio_total": float(ours_cost.sum() / scipy_cost.sum()),
-        "jaxpose_steps_max": int(np.max(result.num_steps)),
-        "true_pose_errors_deg_px": errors,
+        **fields(*runs[False]),
+        "coarse_to_fine": coarse,
     }

@@ -24,6 +24,17 @@ across a frame's hypotheses, so the scorer registers each distinct one once, on 
 for it alone (:func:`grid_size_px`, from the fixed :data:`GRID_LADDER`: shapes recur from frame
 to frame), and the distinct sub-parts of one grid size together.
 
+**Coarse to fine (a deviation for speed).** All starts of a problem first run on a 2 x 2
+block-mean image pyramid level (the image weighted by its present pixels, the present weights
+and the template each halved, ``x_coarse = (x - 1/2) / 2``), a quarter of the pixels; the
+:data:`REFINE_STARTS` lowest-cost coarse solutions then continue on the full-resolution residual
+of eq. 7 above, and the best of those is the registration. Measured on 24 keyframes of the
+test world (RGB and depth, 456 (sub-part, segment) problems, 25 rotations): 5.4x faster per
+frame than running all 25 starts at full resolution, with the best SSE lower (by more than
+0.1%) in 48% of the problems, since the coarse level smooths away shallow local minima, and
+higher in 12.5% (the full-resolution winner's basin ranked below the kept ones on the coarse
+level).
+
 **Scores (eq. 2).** With ``sigma^2`` = 1 (RGB) or 100 (depth) (sec. 5.3.1) and ``N`` the
 present pixel-channels of the whole image, a hypothesis whose sub-parts are pasted at their
 registered poses (overlaps and occlusions between sub-parts ignored, sec. 4.1.1) has
@@ -39,8 +50,8 @@ segment by the assignment maximising ``sum_c G_c`` (Hungarian algorithm, sec. 5.
 combined RGB-D score is the sum of the two modalities' log-probabilities, each registered
 separately (sec. 5.3.2).
 
-Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``SOLVER_OPTIONS``, ``template_size_px``,
-``GRID_LADDER``, ``grid_size_px``, ``render_parts``, ``template_offsets``,
+Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``SOLVER_OPTIONS``,
+``template_size_px``, ``GRID_LADDER``, ``grid_size_px``, ``render_parts``, ``template_offsets``,
 ``registration_starts``, ``warp_residuals``, ``Registration``, ``register``, ``assign``,
 ``HypothesisScores``, ``score_hypotheses``.
 """
@@ -48,6 +59,7 @@ Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``SOLVER_OPTIONS``, ``template_size_p
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 from typing import Any, NamedTuple
 
 import jax
@@ -69,6 +81,7 @@ from jaxpose.render.templates import (
 __all__ = [
     "SIGMA2",
     "NUM_ROTATIONS",
+    "REFINE_STARTS",
     "SOLVER_OPTIONS",
     "template_size_px",
     "GRID_LADDER",
@@ -88,6 +101,8 @@ SIGMA2: dict[str, float] = {"rgb": 1.0, "depth": 100.0}
 """Observation variances of eq. 2 (sec. 5.3.1): RGB in [0, 1], depth in mm."""
 NUM_ROTATIONS = 25
 """Rotation starts per segment centroid (sec. 5.3.2)."""
+REFINE_STARTS = 4
+"""Starts refined at full resolution after the coarse level (module docstring)."""
 SOLVER_OPTIONS: dict[str, Any] = {
     "rtol": 1e-4,
     "atol": 1e-4,
@@ -96,7 +111,8 @@ SOLVER_OPTIONS: dict[str, Any] = {
     "lower": -np.inf,
     "upper": np.inf,
 }
-"""Options of :func:`multistart_least_squares` used by :func:`register`: tolerances in the
+"""Options of :func:`multistart_least_squares` used by :func:`register` on both pyramid
+levels: tolerances in the
 problem's units (px, rad, intensities). The infinite box selects core.lsq's own trust-region
 Levenberg-Marquardt (scipy ``trf``'s radius rules, 3 x 3 normal equations, no box active),
 about 4x faster per frame on CPU than optimistix's ``LevenbergMarquardt`` on this problem
@@ -231,13 +247,17 @@ class Registration(NamedTuple):
         sse: ``(T, K)`` ``sum r^2`` of eq. 7 at ``pose`` (twice the least-squares cost).
         sse_zero: ``(T, K)`` the same sum with a zero template (background only) at ``pose``;
             ``sse_zero - sse`` is the gain ``G`` of the module docstring.
-        num_steps: ``(T, K, R)`` solver steps of every start.
+        num_steps: ``(T, K, M)`` full-resolution solver steps of each start run there: all
+            ``M = R`` starts, or with the coarse level the ``M = min(R, REFINE_STARTS)``
+            refined ones.
+        coarse_steps: ``(T, K, R)`` coarse-level steps of every start (0 without it).
     """
 
     pose: Float[Array, "T K 3"]
     sse: Float[Array, "T K"]
     sse_zero: Float[Array, "T K"]
-    num_steps: Int[Array, "T K R"]
+    num_steps: Int[Array, "T K M"]
+    coarse_steps: Int[Array, "T K R"]
 
 
 def _capacity(n: int) -> int:
@@ -245,25 +265,66 @@ def _capacity(n: int) -> int:
     return 1 << max(n - 1, 0).bit_length()
 
 
-@jax.jit
-def _register_pairs(image, present, templates, offsets, starts, template_of, start_of, count):
+def _halve(x: Float[Array, "N H W *C"]) -> Float[Array, "N H2 W2 *C"]:
+    """2 x 2 block means over axes 1-2 (odd sizes padded with one zero row / column)."""
+    pad = [(0, 0), (0, x.shape[1] % 2), (0, x.shape[2] % 2)] + [(0, 0)] * (x.ndim - 3)
+    x = jnp.pad(x, pad)
+    n, h, w = x.shape[0], x.shape[1] // 2, x.shape[2] // 2
+    return x.reshape(n, h, 2, w, 2, *x.shape[3:]).mean((2, 4))
+
+
+def _coarse_level(image, present, templates):
+    """The coarse pyramid level: ``(image, present, templates, offsets)`` halved.
+
+    The image is the block mean of its present pixels (0 where none is present), so missing
+    (hand) pixels do not darken it; the present weight is the share of present pixels.
+    """
+    size = round(templates.shape[1] ** 0.5)
+    weight = _halve(present[None])[0]
+    total = _halve((image * present[..., None])[None])[0]
+    coarse = total / jnp.maximum(weight, 1e-6)[..., None]
+    grids = templates.reshape(templates.shape[0], size, size, -1)
+    halved = _halve(grids).reshape(templates.shape[0], -1, templates.shape[2])
+    return coarse, weight, halved, template_offsets(size // 2)
+
+
+@partial(jax.jit, static_argnames="coarse_to_fine")
+def _register_pairs(image, present, templates, offsets, starts, template_of, start_of, count,
+                    coarse_to_fine):  # fmt: skip
     """The problems ``(templates[template_of[p]], starts[start_of[p]])`` for ``p < count``.
 
     One compiled call for a whole frame. The problems run one after the other in a loop with
     a traced trip count ``count`` (padding rows of the index arrays cost nothing): a vmapped
     batch of problems steps until the slowest start of *all* of them has stopped (computing
     every finished one meanwhile), whereas here each problem stops with its own slowest start,
-    measured 2.4x faster per frame on CPU; each problem's R starts stay vmapped.
+    measured 2.4x faster per frame on CPU; each problem's R starts stay vmapped (with
+    ``coarse_to_fine``, first on the coarse level, then the best :data:`REFINE_STARTS` at full
+    resolution; module docstring).
     """
     num_rotations = starts.shape[1]
+    keep = min(REFINE_STARTS, num_rotations) if coarse_to_fine else num_rotations
+    coarse_image, coarse_present, coarse_templates, coarse_offsets = _coarse_level(
+        image, present, templates
+    )
+    to_coarse = jnp.array([1.0, 0.5, 0.5]), jnp.array([0.0, -0.25, -0.25])  # x_c = (x - 1/2)/2
 
     def body(p, out):
-        template, start = templates[template_of[p]], starts[start_of[p]]
-        args = (image, present, template, offsets)
+        start = starts[start_of[p]]
+        coarse_steps = jnp.zeros(num_rotations, jnp.int32)
+        if coarse_to_fine:
+            args = (coarse_image, coarse_present, coarse_templates[template_of[p]],
+                    coarse_offsets)  # fmt: skip
+            coarse = multistart_least_squares(
+                warp_residuals, start * to_coarse[0] + to_coarse[1], args, **SOLVER_OPTIONS
+            )
+            _, best = jax.lax.top_k(-coarse.cost, keep)
+            start = (coarse.value[best] - to_coarse[1]) / to_coarse[0]
+            coarse_steps = coarse.num_steps
+        args = (image, present, templates[template_of[p]], offsets)
         res = multistart_least_squares(warp_residuals, start, args, **SOLVER_OPTIONS)
         values, weight = _sample(res.best_value, image, present, offsets)
         sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
-        new = (res.best_value, 2 * res.best_cost, sse_zero, res.num_steps)
+        new = (res.best_value, 2 * res.best_cost, sse_zero, res.num_steps, coarse_steps)
         return tuple(o.at[p].set(v) for o, v in zip(out, new, strict=True))
 
     size = template_of.shape[0]
@@ -272,12 +333,13 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
         jnp.zeros((size, 3), dtype),
         jnp.zeros(size, dtype),
         jnp.zeros(size, dtype),
+        jnp.zeros((size, keep), jnp.int32),
         jnp.zeros((size, num_rotations), jnp.int32),
     )
     return jax.lax.fori_loop(0, count, body, out)
 
 
-def _register_all(image, present, templates, offsets, starts) -> Registration:
+def _register_all(image, present, templates, offsets, starts, coarse_to_fine) -> Registration:
     """Every template (T) x segment (K) problem, R starts each, in one compiled call whose
     array shapes are padded to powers of two (:func:`_capacity`)."""
     num_t, num_k = templates.shape[0], starts.shape[0]
@@ -287,9 +349,10 @@ def _register_all(image, present, templates, offsets, starts) -> Registration:
     template_of, start_of = np.divmod(np.arange(cap_t * cap_k), num_k)
     out = _register_pairs(image, present, templates, offsets, starts,
                           np.minimum(template_of, cap_t - 1).astype(np.int32),
-                          start_of.astype(np.int32), num_t * num_k)  # fmt: skip
+                          start_of.astype(np.int32), num_t * num_k, coarse_to_fine)  # fmt: skip
     count = num_t * num_k
-    shapes = ((num_t, num_k, 3), (num_t, num_k), (num_t, num_k), (num_t, num_k, -1))
+    shapes = ((num_t, num_k, 3), (num_t, num_k), (num_t, num_k), (num_t, num_k, -1),
+              (num_t, num_k, -1))  # fmt: skip
     return Registration(*(f[:count].reshape(shape) for f, shape in zip(out, shapes, strict=True)))
 
 
@@ -311,6 +374,7 @@ def register(
     centroids: Float[Array, "K 2"],
     *,
     num_rotations: int = NUM_ROTATIONS,
+    coarse_to_fine: bool = True,
 ) -> Registration:
     """Register every template from every segment centroid (eq. 7, sec. 5.3.2), one call.
 
@@ -318,9 +382,12 @@ def register(
         image: ``(H, W, C)`` (or ``(H, W)``) pre-processed image: RGB in [0, 1] or depth as
             height above the table in mm, zero on the background.
         missing: ``(H, W)`` bool, True where a pixel is missing data (hands, masked regions).
-        templates: ``(T, S, S, C)`` canonical templates (:func:`render_parts`).
+        templates: ``(T, S, S, C)`` canonical templates (:func:`render_parts`), S even.
         centroids: ``(K, 2)`` segment centroids ``(x, y)`` px, the translation starts.
         num_rotations: rotation starts per centroid.
+        coarse_to_fine: run the starts on the coarse level first and refine the best
+            :data:`REFINE_STARTS` (module docstring); ``False`` runs every start at full
+            resolution, as sec. 5.3.2.
 
     Returns:
         A :class:`Registration`. One compiled call; template and segment counts are padded
@@ -329,15 +396,23 @@ def register(
 
     Raises:
         ValueError: naming the argument, on wrong shapes, NaN/inf, a non-bool ``missing``,
-            non-square or channel-mismatched templates, or ``num_rotations < 1``.
+            non-square or channel-mismatched templates, an odd template side with
+            ``coarse_to_fine``, or ``num_rotations < 1``.
     """
     image, present = _check_image(image, missing)
     dims = {"C": image.shape[2]}
     templates = check_array("templates", templates, (None, "S", "S", "C"), dims=dims)
+    if not isinstance(coarse_to_fine, bool):
+        raise ValueError(f"coarse_to_fine: expected a bool, got {coarse_to_fine!r}")
+    if coarse_to_fine and dims["S"] % 2:
+        raise ValueError(
+            f"templates: expected an even grid side S (the coarse level halves "
+            f"it), got S = {dims['S']}"
+        )
     starts = registration_starts(centroids, num_rotations)
     offsets = template_offsets(dims["S"])
     flat = templates.reshape(templates.shape[0], -1, dims["C"])
-    return _register_all(image, present, flat, offsets, starts)
+    return _register_all(image, present, flat, offsets, starts, coarse_to_fine)
 
 
 def assign(cost: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -415,7 +490,7 @@ def _part_key(boxes: BlockBoxes) -> tuple:
     return tuple((a.dtype.str, a.shape, a.tobytes()) for a in map(np.asarray, boxes))
 
 
-def _register_distinct(image, missing, parts, centroids, modality, num_rotations):
+def _register_distinct(image, missing, parts, centroids, modality, options):
     """Gains ``(D, K)`` and poses ``(D, K, 3)`` of distinct ``parts``, one compiled
     :func:`register` call per grid size (:func:`grid_size_px`)."""
     gain = np.zeros((len(parts), len(centroids)))
@@ -425,13 +500,13 @@ def _register_distinct(image, missing, parts, centroids, modality, num_rotations
         buckets.setdefault(grid_size_px(boxes), []).append(i)
     for size, members in sorted(buckets.items()):
         templates = render_parts([parts[i] for i in members], size, modality)
-        reg = register(image, missing, templates, centroids, num_rotations=num_rotations)
+        reg = register(image, missing, templates, centroids, **options)
         gain[members] = np.asarray(reg.sse_zero - reg.sse, np.float64)
         pose[members] = np.asarray(reg.pose)
     return gain, pose
 
 
-def _score_modality(image, missing, hypotheses, centroids, modality, num_rotations):
+def _score_modality(image, missing, hypotheses, centroids, modality, options):
     image, present = _check_image(image, missing)
     sigma2 = SIGMA2[modality]
     num = float(np.asarray(present).sum()) * image.shape[2]
@@ -451,9 +526,7 @@ def _score_modality(image, missing, hypotheses, centroids, modality, num_rotatio
             rows.append(index[key])
         which.append(np.array(rows, int))
     if parts and len(centroids):
-        gain_all, pose_all = _register_distinct(
-            image, missing, parts, centroids, modality, num_rotations
-        )
+        gain_all, pose_all = _register_distinct(image, missing, parts, centroids, modality, options)
     log_lik, segments, poses = [], [], []
     for rows_of in which:
         count = len(rows_of)
@@ -481,6 +554,7 @@ def score_hypotheses(
     depth: Any = None,
     modality: str = "rgb",
     num_rotations: int = NUM_ROTATIONS,
+    coarse_to_fine: bool = True,
 ) -> HypothesisScores:
     """Score a frame's state hypotheses by registration (sec. 4.2.2) and eq. 2.
 
@@ -495,6 +569,7 @@ def score_hypotheses(
         depth: ``(H, W)`` height above the table in mm (for ``"depth"``/``"combined"``).
         modality: ``"rgb"``, ``"depth"`` or ``"combined"`` (sum of the two log-probabilities).
         num_rotations: rotation starts per centroid.
+        coarse_to_fine: :func:`register`'s option.
 
     Returns:
         A :class:`HypothesisScores`. Each distinct sub-part (equal :class:`BlockBoxes`) is
@@ -522,8 +597,9 @@ def score_hypotheses(
     for name in used:
         if images[name] is None:
             raise ValueError(f"{name}: required for modality={modality!r}")
+    options = {"num_rotations": num_rotations, "coarse_to_fine": coarse_to_fine}
     results = [
-        _score_modality(images[name], missing, hypotheses, centroids, name, num_rotations)
+        _score_modality(images[name], missing, hypotheses, centroids, name, options)
         for name in used
     ]
     log_lik = sum(r[0] for r in results)

@@ -112,6 +112,8 @@ class ParserSettings(NamedTuple):
         inlier_mm: RANSAC inlier band of the plane fit, mm.
         min_saturation: HSV saturation below which a pixel is background (sec. 5.2.2).
         num_rotations: rotation starts per proposal centroid (25 in sec. 5.3.2).
+        coarse_to_fine: register on a coarse image level first and refine the best starts
+            (``jaxpose.assembly.registration``; a deviation from sec. 5.3.2 for speed).
         plane_seed: seed of the RANSAC samples (the fit is deterministic per frame).
     """
 
@@ -120,6 +122,7 @@ class ParserSettings(NamedTuple):
     inlier_mm: float = DEFAULT_INLIER_MM
     min_saturation: float = DEFAULT_MIN_SATURATION
     num_rotations: int = NUM_ROTATIONS
+    coarse_to_fine: bool = True
     plane_seed: int = 0
 
 
@@ -135,6 +138,9 @@ def _check_settings(settings: Any) -> ParserSettings:
     check_nonnegative("settings.inlier_mm", settings.inlier_mm)
     check_probability("settings.min_saturation", settings.min_saturation)
     check_int("settings.num_rotations", settings.num_rotations, minimum=1)
+    if not isinstance(settings.coarse_to_fine, bool):
+        raise ValueError(f"settings.coarse_to_fine: expected a bool, got "
+                         f"{settings.coarse_to_fine!r}")
     check_int("settings.plane_seed", settings.plane_seed, minimum=0)
     return settings
 
@@ -547,6 +553,7 @@ def score_modalities(
                 depth=pre.height,
                 modality=base,
                 num_rotations=model.settings.num_rotations,
+                coarse_to_fine=model.settings.coarse_to_fine,
             )
             timings[base]["register"] += time.perf_counter() - t0
             log_lik[base][t, states] = scores.log_lik

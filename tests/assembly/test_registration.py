@@ -72,6 +72,29 @@ def test_recovers_a_known_planar_pose(templates):
     assert np.linalg.norm(pose[1:] - TRUE_POSE[1:]) < 0.5
 
 
+def test_coarse_level_maps_the_pose_and_both_searches_agree(templates):
+    """The coarse level's block means put the template's optimum at x_c = (x - 1/2) / 2: its
+    residual is smallest at the mapped true pose; with and without the coarse level the
+    registration recovers the same pose (the coarse run refines min(R, REFINE_STARTS) starts)."""
+    _, t = templates
+    rgb, _, missing, centroid = _frame()
+    present = (~missing).astype(np.float32)
+    image, weight, coarse, offsets = reg._coarse_level(
+        np.asarray(rgb, np.float32), present, np.asarray(t, np.float32).reshape(1, -1, 3)
+    )
+    mapped = np.array([TRUE_POSE[0], *(TRUE_POSE[1:] - 0.5) / 2])
+    sse = lambda pose: float(np.sum(np.asarray(reg.warp_residuals(  # noqa: E731
+        np.asarray(pose, np.float32), (image, weight, coarse[0], offsets))) ** 2))
+    for delta in ([0.05, 0, 0], [0, 0.5, 0], [0, 0, -0.5], [-0.05, -0.5, 0.5]):
+        assert sse(mapped) < sse(mapped + np.array(delta))
+    fine = reg.register(rgb, missing, t, centroid, num_rotations=8, coarse_to_fine=False)
+    both = reg.register(rgb, missing, t, centroid, num_rotations=8)
+    assert fine.num_steps.shape == (1, 1, 8) and both.num_steps.shape == (1, 1, reg.REFINE_STARTS)
+    assert np.all(np.asarray(both.coarse_steps) > 0) and not np.any(np.asarray(fine.coarse_steps))
+    np.testing.assert_allclose(both.pose[0, 0], fine.pose[0, 0], atol=0.05)
+    assert float(both.sse[0, 0]) == pytest.approx(float(fine.sse[0, 0]), rel=1e-3)
+
+
 def test_masked_occluder_does_not_move_the_optimum(templates):
     _, t = templates
     clean = reg.register(*_frame()[::2], t, _frame()[3])
@@ -202,6 +225,10 @@ def test_bad_input_is_rejected(templates):
         reg.register(rgb, missing, t, np.array([[np.nan, 1.0]]))
     with pytest.raises(ValueError, match="num_rotations"):
         reg.register(rgb, missing, t, centroid, num_rotations=0)
+    with pytest.raises(ValueError, match="even grid side"):
+        reg.register(rgb, missing, t[:, 1:, 1:], centroid)
+    with pytest.raises(ValueError, match="coarse_to_fine"):
+        reg.register(rgb, missing, t, centroid, coarse_to_fine="yes")
     with pytest.raises(ValueError, match="depth"):
         reg.score_hypotheses(
             [[boxes_from_layout(PART)]], centroid, missing, rgb=rgb, modality="combined"
