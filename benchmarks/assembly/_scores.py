@@ -11,6 +11,7 @@ which is a deterministic function of its name (``_videos.py``).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import pickle
 from pathlib import Path
@@ -22,8 +23,10 @@ from jaxpose.methods.assembly_parser import AssemblyModel, VideoScores, score_mo
 _SOURCES = Path(__file__).resolve().parents[2]
 
 
+@functools.cache
 def code_fingerprint() -> str:
-    """12 hex digits of the SHA-256 of every ``.py`` file under ``jaxpose/`` and ``kernels/``."""
+    """12 hex digits of the SHA-256 of every ``.py`` file under ``jaxpose/`` and ``kernels/``,
+    computed once per process (the code it imported, even if the files change later)."""
     digest = hashlib.sha256()
     for package in ("jaxpose", "kernels"):
         for path in sorted((_SOURCES / package).rglob("*.py")):
@@ -52,3 +55,6 @@ def cached_keyframe_scores(model: AssemblyModel, folder) -> dict[str, VideoScore
     scores = score_modalities(model, folder, frames="keyframes")
     atomic_write(path, lambda f: pickle.dump(scores, f))
     return scores
+
+
+code_fingerprint()  # at import, next to importing jaxpose

@@ -83,8 +83,13 @@ def test_coarse_level_maps_the_pose_and_both_searches_agree(templates):
         np.asarray(rgb, np.float32), present, np.asarray(t, np.float32).reshape(1, -1, 3)
     )
     mapped = np.array([TRUE_POSE[0], *(TRUE_POSE[1:] - 0.5) / 2])
-    sse = lambda pose: float(np.sum(np.asarray(reg.warp_residuals(  # noqa: E731
-        np.asarray(pose, np.float32), (image, weight, coarse[0], offsets))) ** 2))
+
+    def sse(pose):
+        args = (image, weight, coarse[0], offsets)
+        return float(
+            np.sum(np.asarray(reg.warp_residuals(np.asarray(pose, np.float32), args)) ** 2)
+        )
+
     for delta in ([0.05, 0, 0], [0, 0.5, 0], [0, 0, -0.5], [-0.05, -0.5, 0.5]):
         assert sse(mapped) < sse(mapped + np.array(delta))
     fine = reg.register(rgb, missing, t, centroid, num_rotations=8, coarse_to_fine=False)
