@@ -18,15 +18,24 @@ def _block(result: Any) -> Any:
     return jax.block_until_ready(result)
 
 
-def best_time(fn: Callable[[], Any], repeats: int = 3, warmup: bool = True) -> float:
-    """Best wall time in seconds of ``fn()`` over ``repeats`` calls (after one warm-up call)."""
+def best_time(
+    fn: Callable[[], Any], repeats: int = 3, warmup: bool = True, min_total_s: float = 0.0
+) -> float:
+    """Best wall time in seconds of ``fn()`` over at least ``repeats`` calls (after one warm-up
+    call), repeating further until the timed calls add up to ``min_total_s``.
+
+    ``min_total_s`` gives a fast function as many tries at a quiet moment of the machine as a
+    slow one gets in the same time (the best of 5 calls of 15 ms is noisier than the best of 5
+    calls of 150 ms); apply the same value to every side of a comparison.
+    """
     if warmup:
         _block(fn())
-    best = float("inf")
-    for _ in range(repeats):
+    best, total, calls = float("inf"), 0.0, 0
+    while calls < repeats or total < min_total_s:
         start = time.perf_counter()
         _block(fn())
-        best = min(best, time.perf_counter() - start)
+        elapsed = time.perf_counter() - start
+        best, total, calls = min(best, elapsed), total + elapsed, calls + 1
     return best
 
 

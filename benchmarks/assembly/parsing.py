@@ -47,7 +47,7 @@ import numpy as np
 from tqdm import tqdm
 
 from benchmarks.assembly._scores import cached_keyframe_scores
-from benchmarks.assembly._videos import open_set, video_set
+from benchmarks.assembly._videos import cache_root, open_set, video_set
 from jaxpose._io import atomic_write
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods.assembly_parser import (
@@ -107,6 +107,10 @@ def run(quick: bool = False, kinds: tuple[str, ...] = ("controlled", "child")) -
             raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
     size = QUICK if quick else FULL
     start = time.perf_counter()
+    # registration compiles once per (grid size, template and segment capacity, channels):
+    # keep the compiled code beside the cached scores, for resumed runs and the other table
+    jax.config.update("jax_compilation_cache_dir", str(cache_root() / "xla"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     controlled = open_set(video_set("controlled", size["controlled"], CONTROLLED_SEED, quick=quick))
     child = open_set(video_set("child", size["child"], CHILD_SEED, quick=quick))
     plans = [video_plan(i, CHILD_SEED) for i in range(size["child"], size["child_sequences"])]

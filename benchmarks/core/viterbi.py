@@ -1,7 +1,8 @@
 """Part ``viterbi`` of suite ``core``: max-sum decoding vs dynamax, hmmlearn and numpy (issue 3).
 
 For S in {46, 311}, T = 1000 and batch in {1, 32} on a random HMM with dense Dirichlet transition
-rows, times (best wall time, seconds, after a warm-up call where the peer compiles):
+rows, times (best wall time, seconds, after a warm-up call where the peer compiles; full mode:
+the best of at least 5 calls and of at least ``MIN_TOTAL_S`` of calls, for every side alike):
 
 * ``jaxpose_s``: ``jaxpose.core.hmm.max_sum`` (batch 1) / ``max_sum_batch`` (batch 32),
   sequential schedule, G = 0, including boundary validation;
@@ -39,6 +40,8 @@ NUM_STEPS = 1000
 CONFIGS = [(46, 1), (46, 32), (311, 1), (311, 32)]
 # the associative schedule stores N (T, S, S) step matrices and does ~2 N T S^3 max-plus ops
 ASSOCIATIVE_MAX_OPS = 1e11
+#: every side of every full-mode config is timed for at least this long (``best_time``)
+MIN_TOTAL_S = 1.0
 
 _dynamax_batch = jax.jit(jax.vmap(hmm_posterior_mode, in_axes=(None, None, 0)))
 
@@ -79,19 +82,22 @@ def _timed(fn, repeats: int, warmup: bool = True) -> tuple[float, np.ndarray]:
     out = []
 
     def call():
-        out.append(fn())
-        return out[-1]
+        out[:] = [fn()]
+        return out[0]
 
-    seconds = best_time(call, repeats, warmup)
-    return seconds, np.asarray(out[-1])
+    seconds = best_time(call, repeats, warmup, min_total_s=MIN_TOTAL_S if repeats > 1 else 0.0)
+    return seconds, np.asarray(out[0])
 
 
 def _path_scores(log_pi, log_a, log_lik, paths) -> np.ndarray:
     """float64 log p(I_1:T, s_1:T) of each (N, T) path."""
     steps = np.arange(1, paths.shape[1])
     rows = np.arange(paths.shape[0])[:, None]
-    return (log_pi[paths[:, 0]] + log_lik[rows[:, 0], 0, paths[:, 0]]
-            + np.sum(log_a[paths[:, :-1], paths[:, 1:]] + log_lik[rows, steps, paths[:, 1:]], 1))
+    return (
+        log_pi[paths[:, 0]]
+        + log_lik[rows[:, 0], 0, paths[:, 0]]
+        + np.sum(log_a[paths[:, :-1], paths[:, 1:]] + log_lik[rows, steps, paths[:, 1:]], 1)
+    )
 
 
 def _config(num_states: int, batch: int, repeats: int, max_associative_ops: float) -> dict:
@@ -112,13 +118,14 @@ def _config(num_states: int, batch: int, repeats: int, max_associative_ops: floa
 
     work = 2.0 * batch * NUM_STEPS * num_states**3
     if work <= max_associative_ops:
-        record["jaxpose_associative_s"], peers["associative"] = _timed(ours("associative"),
-                                                                      repeats)
+        record["jaxpose_associative_s"], peers["associative"] = _timed(ours("associative"), repeats)
     else:
         record["jaxpose_associative_s"] = None
-        record["note"] = (f"associative schedule not run here: ~{work:.1e} max-plus ops and "
-                          f"{batch * NUM_STEPS * num_states**2 * 4 / 1e9:.1f} GB per copy of "
-                          f"the step matrices (limit {max_associative_ops:.0e} ops)")
+        record["note"] = (
+            f"associative schedule not run here: ~{work:.1e} max-plus ops and "
+            f"{batch * NUM_STEPS * num_states**2 * 4 / 1e9:.1f} GB per copy of "
+            f"the step matrices (limit {max_associative_ops:.0e} ops)"
+        )
 
     if batch == 1:
         dyn = lambda: hmm_posterior_mode(pi32, transmat32, log_lik32[0])[None]  # noqa: E731
@@ -126,9 +133,11 @@ def _config(num_states: int, batch: int, repeats: int, max_associative_ops: floa
         dyn = lambda: _dynamax_batch(pi32, transmat32, log_lik32)  # noqa: E731
     record["dynamax_s"], peers["dynamax"] = _timed(dyn, repeats)
     record["hmmlearn_s"], peers["hmmlearn"] = _timed(
-        lambda: np.stack([_hmmc.viterbi(pi, transmat, x)[1] for x in log_lik]), repeats, False)
+        lambda: np.stack([_hmmc.viterbi(pi, transmat, x)[1] for x in log_lik]), repeats, False
+    )
     record["numpy_s"], peers["numpy"] = _timed(
-        lambda: np.stack([numpy_viterbi(log_pi, log_a, x) for x in log_lik]), repeats, False)
+        lambda: np.stack([numpy_viterbi(log_pi, log_a, x) for x in log_lik]), repeats, False
+    )
 
     record["paths_equal"] = all(np.array_equal(paths, p) for p in peers.values())
     record["paths_equal_by_peer"] = {k: bool(np.array_equal(paths, p)) for k, p in peers.items()}
@@ -149,8 +158,10 @@ def run(quick: bool = False) -> list[dict]:
     within ~2 minutes; the records say so in ``note``.
     """
     repeats, max_ops = (1, 1e10) if quick else (5, ASSOCIATIVE_MAX_OPS)
-    return [_config(num_states, batch, repeats, max_ops)
-            for num_states, batch in tqdm(CONFIGS, desc="viterbi", unit="config")]
+    return [
+        _config(num_states, batch, repeats, max_ops)
+        for num_states, batch in tqdm(CONFIGS, desc="viterbi", unit="config")
+    ]
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """The benchmark harness: suite discovery and atomic JSON output."""
 
 import json
+import time
 
 import pytest
 
@@ -31,4 +32,7 @@ def test_best_time_and_ratio():
     calls = []
     seconds = _timing.best_time(lambda: calls.append(1), repeats=3)
     assert len(calls) == 4 and seconds >= 0  # one warm-up, three timed
+    calls.clear()
+    nap = _timing.best_time(lambda: (calls.append(1), time.sleep(0.01)), 2, False, min_total_s=0.1)
+    assert len(calls) >= 10 and 0.01 <= nap < 0.1  # repeated until 0.1 s of calls
     assert _timing.ratio(2.0, 0.5) == 4.0
