@@ -33,8 +33,9 @@ not depend on the rest of the space (eq. 2 with the Hungarian assignment per hyp
 states reachable from the empty state are registered (``reachable_only``), which does not change
 any decode at any G. Each video's scores are cached as soon as they are computed
 (``_scores.py``), so an interrupted run resumes where it stopped (``register_s_per_keyframe``
-is from the timings stored with the scores, whichever run computed them). ``python -m
-benchmarks.assembly.parsing --kinds controlled`` runs Table 1 alone.
+is from the timings stored with the scores, whichever run computed them).
+``python -m benchmarks.assembly.parsing --kinds controlled`` runs Table 1 alone; ``--limit N``
+decodes only the first N videos of each table.
 """
 
 from __future__ import annotations
@@ -100,8 +101,17 @@ def _score_all(model: AssemblyModel, folders, desc: str) -> tuple[list[dict], fl
     return out, seconds, keyframes
 
 
-def run(quick: bool = False, kinds: tuple[str, ...] = ("controlled", "child")) -> dict:
-    """Tables 1-2 and the Fig. 8 sweep (``kinds`` selects the tables); module docstring."""
+def run(
+    quick: bool = False, kinds: tuple[str, ...] = ("controlled", "child"), limit: int | None = None
+) -> dict:
+    """Tables 1-2 and the Fig. 8 sweep (module docstring).
+
+    ``kinds`` selects the tables; ``limit`` decodes and scores only the first ``limit`` videos
+    of each (a partial table, e.g. from the videos already in the score cache; training is
+    unchanged). The full protocol is ``limit=None``.
+    """
+    if limit is not None and (not isinstance(limit, int) or limit < 1):
+        raise ValueError(f"limit: expected a positive int or None, got {limit!r}")
     for kind in kinds:
         if kind not in ("controlled", "child"):
             raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
@@ -123,19 +133,22 @@ def run(quick: bool = False, kinds: tuple[str, ...] = ("controlled", "child")) -
         child, key, settings=settings, classifier=full.classifier, sequences=scripts,
         smoothing="none",
     )  # fmt: skip
+    evaluated = {"controlled": controlled[:limit], "child": child[:limit]}
     folds = []
-    for i in tqdm(range(len(child)) if "child" in kinds else (), desc="train folds", unit="fold"):
+    held_out = range(len(evaluated["child"])) if "child" in kinds else ()
+    for i in tqdm(held_out, desc="train folds", unit="fold"):
         fold = AssemblyModel.train(
             child[:i] + child[i + 1 :], key, settings=settings, classifier=full.classifier,
             sequences=scripts,
         )  # fmt: skip
         folds.append((fold, [union.index(s) for s in fold.space.states]))
 
-    videos = {"controlled": (table1_model, controlled), "child": (full, child)}
+    videos = {"controlled": (table1_model, evaluated["controlled"]),
+              "child": (full, evaluated["child"])}  # fmt: skip
     scores, seconds, frames = {}, {}, {}
     for kind in kinds:
         scores[kind], seconds[kind], frames[kind] = _score_all(*videos[kind], kind)
-    truths = {"controlled": [_truth(f) for f in controlled], "child": [_truth(f) for f in child]}
+    truths = {kind: [_truth(f) for f in folders] for kind, folders in evaluated.items()}
 
     def decodes(kind: str, modality: str) -> list:
         if kind == "controlled":
@@ -167,6 +180,7 @@ def run(quick: bool = False, kinds: tuple[str, ...] = ("controlled", "child")) -
     result["data"] = {
         "controlled_videos": len(controlled),
         "child_videos": len(child),
+        "evaluated_videos": {kind: len(evaluated[kind]) for kind in kinds},
         "child_sequences": len(child) + len(scripts),
         "keyframes": frames,
         "num_rotations": settings.num_rotations,
@@ -185,9 +199,10 @@ if __name__ == "__main__":
     cli.add_argument("--quick", action="store_true")
     cli.add_argument("--kinds", nargs="+", default=["controlled", "child"],
                      choices=["controlled", "child"])  # fmt: skip
+    cli.add_argument("--limit", type=int, help="decode only the first LIMIT videos of each kind")
     cli.add_argument("--json", help="write the result here")
     options = cli.parse_args()
-    out = run(quick=options.quick, kinds=tuple(options.kinds))
+    out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit)
     text = json.dumps(out, indent=2)
     print(text)
     if options.json:
