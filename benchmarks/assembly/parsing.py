@@ -49,7 +49,6 @@ from tqdm import tqdm
 
 from benchmarks.assembly._scores import cached_keyframe_scores
 from benchmarks.assembly._videos import cache_root, open_set, video_set
-from jaxpose._io import atomic_write
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods.assembly_parser import (
     MODALITIES,
@@ -194,6 +193,9 @@ def run(
 if __name__ == "__main__":
     import argparse
     import json
+    from pathlib import Path
+
+    from benchmarks.__main__ import write_json_atomic
 
     cli = argparse.ArgumentParser(description="Tables 1-2 and Fig. 8 of paper 003 alone.")
     cli.add_argument("--quick", action="store_true")
@@ -203,7 +205,6 @@ if __name__ == "__main__":
     cli.add_argument("--json", help="write the result here")
     options = cli.parse_args()
     out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit)
-    text = json.dumps(out, indent=2)
-    print(text)
+    print(json.dumps(out, indent=2))
     if options.json:
-        atomic_write(options.json, lambda f: f.write(text.encode()))
+        write_json_atomic(Path(options.json), out)
