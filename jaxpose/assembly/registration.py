@@ -51,9 +51,9 @@ combined RGB-D score is the sum of the two modalities' log-probabilities, each r
 separately (sec. 5.3.2).
 
 Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``SOLVER_OPTIONS``,
-``template_size_px``, ``GRID_LADDER``, ``grid_size_px``, ``render_parts``, ``template_offsets``,
-``registration_starts``, ``warp_residuals``, ``Registration``, ``register``, ``assign``,
-``HypothesisScores``, ``score_hypotheses``.
+``COARSE_TO_FINE_OPTIONS``, ``template_size_px``, ``GRID_LADDER``, ``grid_size_px``,
+``render_parts``, ``template_offsets``, ``registration_starts``, ``warp_residuals``,
+``Registration``, ``register``, ``assign``, ``HypothesisScores``, ``score_hypotheses``.
 """
 
 from __future__ import annotations
@@ -83,6 +83,7 @@ __all__ = [
     "NUM_ROTATIONS",
     "REFINE_STARTS",
     "SOLVER_OPTIONS",
+    "COARSE_TO_FINE_OPTIONS",
     "template_size_px",
     "GRID_LADDER",
     "grid_size_px",
@@ -106,21 +107,32 @@ REFINE_STARTS = 4
 SOLVER_OPTIONS: dict[str, Any] = {
     "rtol": 1e-4,
     "atol": 1e-4,
-    "max_steps": 100,
-    "early_exit": EarlyExit(patience=10),
+    "max_steps": 300,
+    "early_exit": EarlyExit(patience=10, margin=1.0),
+    "lanes": (16, 8, 4, 2, 1),
     "lower": -np.inf,
     "upper": np.inf,
 }
-"""Options of :func:`multistart_least_squares` used by :func:`register` on both pyramid
-levels: tolerances in the
-problem's units (px, rad, intensities). The infinite box selects core.lsq's own trust-region
-Levenberg-Marquardt (scipy ``trf``'s radius rules, 3 x 3 normal equations, no box active),
-about 4x faster per frame on CPU than optimistix's ``LevenbergMarquardt`` on this problem
-(``benchmarks/assembly/registration.py``), with the same best costs. A patience of 10 stalled
-steps: with 5, the best start of a problem whose Gauss-Newton steps are short (sharp template
-edges) stopped on a plateau 0.1% above scipy's minimum; with 10 every best cost of the benchmark
-frame is within 1e-4 of scipy's at about the same run time (dominated starts, rule 3, are what
-ends most starts)."""
+"""Options of :func:`multistart_least_squares` for the search of sec. 5.3.2 (every start at
+full resolution, ``coarse_to_fine=False``), meant to find scipy ``trf``'s minima from the same
+starts. Tolerances are in the problem's units (px, rad, intensities). The infinite box selects
+core.lsq's own trust-region Levenberg-Marquardt (scipy ``trf``'s radius rules, 3 x 3 normal
+equations, no box active), about 4x faster per frame on CPU than optimistix's
+``LevenbergMarquardt`` here (``benchmarks/assembly/registration.py``). Patience 10: with 5, the
+best start of a problem whose Gauss-Newton steps are short (sharp template edges) stopped on a
+plateau 0.1% above scipy's minimum. Step budget and rule 3: on the benchmark frame the winning
+start of one problem (a wrong hypothesis's template on a segment) creeps along for 80 steps at
+1.5x the best converged cost, then drops below it and converges after about 300 steps (scipy:
+217 evaluations); ``max_steps = 100`` or ``margin = 0.1`` leave that problem 25% above scipy's
+minimum, 300 and 1.0 put every problem within 1e-4 of it. ``lanes`` halves the batch as starts
+finish, so the few long runs cost little (the same results)."""
+COARSE_TO_FINE_OPTIONS: dict[str, Any] = {
+    **SOLVER_OPTIONS,
+    "max_steps": 100,
+    "early_exit": EarlyExit(patience=10, margin=0.1),
+}
+"""Options of both pyramid levels of the coarse-to-fine search (module docstring): a tighter
+budget, since the coarse level ranks the starts and only the best few are refined."""
 
 
 def template_size_px(
@@ -315,13 +327,15 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
             args = (coarse_image, coarse_present, coarse_templates[template_of[p]],
                     coarse_offsets)  # fmt: skip
             coarse = multistart_least_squares(
-                warp_residuals, start * to_coarse[0] + to_coarse[1], args, **SOLVER_OPTIONS
+                warp_residuals, start * to_coarse[0] + to_coarse[1], args,
+                **COARSE_TO_FINE_OPTIONS,
             )
             _, best = jax.lax.top_k(-coarse.cost, keep)
             start = (coarse.value[best] - to_coarse[1]) / to_coarse[0]
             coarse_steps = coarse.num_steps
         args = (image, present, templates[template_of[p]], offsets)
-        res = multistart_least_squares(warp_residuals, start, args, **SOLVER_OPTIONS)
+        options = COARSE_TO_FINE_OPTIONS if coarse_to_fine else SOLVER_OPTIONS
+        res = multistart_least_squares(warp_residuals, start, args, **options)
         values, weight = _sample(res.best_value, image, present, offsets)
         sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
         new = (res.best_value, 2 * res.best_cost, sse_zero, res.num_steps, coarse_steps)

@@ -37,7 +37,9 @@ when (documented rule, see :class:`EarlyExit`):
 4. or it runs out of steps (``MAX_STEPS``) or produces non-finite values or a failed linear
    solve (``FAILED``).
 
-The batch stops when every start has stopped.
+The batch stops when every start has stopped. A masked step of a finished start costs as much
+as a real one, so with ``lanes`` the last few running starts are gathered into a smaller batch
+that goes on alone (the same per-start results at a fraction of the cost of the long tail).
 
 Box bounds (paper 002 eq. 7). optimistix 0.1.0 has no bounded least squares, so bounded
 problems take jaxpose's own projected trust-region Levenberg-Marquardt steps (in the same batched
@@ -81,7 +83,7 @@ The per-start fields carry no gradient. Needs a non-singular reduced Hessian at 
 from __future__ import annotations
 
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import equinox as eqx
@@ -201,6 +203,7 @@ class _Config(eqx.Module):
     max_steps: int
     early_exit: EarlyExit | None
     linear_solver: str
+    lanes: tuple[int, ...] = ()
 
     def make_solver(self) -> optx.AbstractLeastSquaresSolver:
         linear = LINEAR_SOLVERS[self.linear_solver]()
@@ -253,7 +256,11 @@ def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
     """Step every row of ``y0`` in one batched loop until the stopping rules stop it.
 
     ``step_one(y, state) -> (y_new, state_new, terminate, ok, cost_new)`` advances one start
-    (``cost_new`` at the last accepted point); it is vmapped over the starts.
+    (``cost_new`` at the last accepted point); it is vmapped over the starts. With
+    ``cfg.lanes = (n1, n2, ...)``, once at most ``n1`` starts are still running they are
+    gathered into a batch of ``n1`` rows that goes on alone (:func:`_gather`), then at most
+    ``n2`` of those, and so on, so the long tail of a few slow starts no longer steps every
+    finished one along.
     """
     step_all = jax.vmap(step_one)
     rule = cfg.early_exit
@@ -263,44 +270,90 @@ def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
     carry0 = (jnp.array(0), y0, state0, jnp.full((num,), _RUNNING, jnp.int32), zeros, inf, inf,
               zeros)
 
-    def cond(carry):
-        k, _, _, status, *_ = carry
-        return (k < cfg.max_steps) & jnp.any(status == _RUNNING)
+    def loop(carry, lanes, outside_cost, outside_converged):
+        """The batched loop over ``carry``'s rows, while more than ``lanes`` of them run.
 
-    def body(carry):
-        k, y, state, status, steps, cost, ref, stall = carry
-        running = status == _RUNNING
-        y_new, state_new, terminate, ok, cost_new = step_all(y, state)
-        cost_new = jnp.where(jnp.isfinite(cost_new), cost_new, jnp.inf)
-        improved = cost_new < ref * (1 - cfg.rtol)
-        stall_new = jnp.where(improved, 0, stall + 1)
-        ref_new = jnp.where(improved, cost_new, ref)
-        steps_new = steps + 1
-        converged = terminate
-        if rule is not None:
-            converged = converged | (stall_new >= rule.patience)
-        status_new = jnp.where(
-            ~ok, FAILED,
-            jnp.where(converged, CONVERGED,
-                      jnp.where(steps_new >= cfg.max_steps, MAX_STEPS, _RUNNING)))
-        keep = running & ok
-        y, state, cost = _where(keep, (y_new, state_new, cost_new), (y, state, cost))
-        status, steps, ref, stall = _where(
-            running, (status_new, steps_new, ref_new, stall_new), (status, steps, ref, stall))
-        if rule is not None:
-            best = jnp.argmin(cost)
-            dominated = (
-                (status == _RUNNING)
-                & (status[best] == CONVERGED)
-                & (k + 1 >= rule.min_steps)
-                & (cost > (1 + rule.margin) * cost[best])
-            )
-            status = jnp.where(dominated, DOMINATED, status)
-        return k + 1, y, state, status, steps, cost, ref, stall
+        ``outside_cost`` / ``outside_converged``: the best cost (and whether its start has
+        converged) among starts not in ``carry``, for rule 3.
+        """
 
-    _, y, _, status, steps, cost, _, _ = jax.lax.while_loop(cond, body, carry0)
+        def cond(carry):
+            k, _, _, status, *_ = carry
+            running = jnp.sum(status == _RUNNING)
+            return (k < cfg.max_steps) & (running > lanes)
+
+        def body(carry):
+            k, y, state, status, steps, cost, ref, stall = carry
+            running = status == _RUNNING
+            y_new, state_new, terminate, ok, cost_new = step_all(y, state)
+            cost_new = jnp.where(jnp.isfinite(cost_new), cost_new, jnp.inf)
+            improved = cost_new < ref * (1 - cfg.rtol)
+            stall_new = jnp.where(improved, 0, stall + 1)
+            ref_new = jnp.where(improved, cost_new, ref)
+            steps_new = steps + 1
+            converged = terminate
+            if rule is not None:
+                converged = converged | (stall_new >= rule.patience)
+            status_new = jnp.where(
+                ~ok, FAILED,
+                jnp.where(converged, CONVERGED,
+                          jnp.where(steps_new >= cfg.max_steps, MAX_STEPS, _RUNNING)))
+            keep = running & ok
+            y, state, cost = _where(keep, (y_new, state_new, cost_new), (y, state, cost))
+            status, steps, ref, stall = _where(
+                running, (status_new, steps_new, ref_new, stall_new), (status, steps, ref, stall))
+            if rule is not None:
+                best = jnp.argmin(cost)
+                inside = cost[best] <= outside_cost
+                best_cost = jnp.where(inside, cost[best], outside_cost)
+                best_converged = jnp.where(inside, status[best] == CONVERGED, outside_converged)
+                dominated = (
+                    (status == _RUNNING)
+                    & best_converged
+                    & (k + 1 >= rule.min_steps)
+                    & (cost > (1 + rule.margin) * best_cost)
+                )
+                status = jnp.where(dominated, DOMINATED, status)
+            return k + 1, y, state, status, steps, cost, ref, stall
+
+        return jax.lax.while_loop(cond, body, carry)
+
+    def run_stages(carry, stages, outside_cost, outside_converged):
+        """``loop`` until at most ``stages[0]`` run, then the rest on those rows gathered."""
+        if not stages:
+            return loop(carry, 0, outside_cost, outside_converged)
+        carry = loop(carry, stages[0], outside_cost, outside_converged)
+        return _gather(carry, stages[0], outside_cost, outside_converged,
+                       lambda c, *o: run_stages(c, stages[1:], *o))  # fmt: skip
+
+    stages = tuple(n for n in cfg.lanes if n < num)
+    carry = run_stages(carry0, stages, jnp.array(jnp.inf, y0.dtype), jnp.array(False))
+    _, y, _, status, steps, cost, _, _ = carry
     status = jnp.where(status == _RUNNING, MAX_STEPS, status)
     return _Outcome(y, cost, steps, status)
+
+
+def _gather(carry, lanes: int, outside_cost, outside_converged, finish):
+    """Run ``finish`` on the ``lanes`` rows of ``carry`` that hold every running start.
+
+    The rows are the running starts first (then finished ones as padding, which stay as they
+    are); ``finish(rows, best_cost, best_converged)`` gets the best cost outside its rows (the
+    other rows' and ``outside_cost``) and whether that start converged, and its rows are
+    scattered back. Each start's steps are unchanged, so the result equals the ungathered
+    loop's (up to exact ties between best costs).
+    """
+    k, y, state, status, steps, cost, ref, stall = carry
+    rows = jnp.argsort(status != _RUNNING, stable=True)[:lanes]
+    left = jnp.where(jnp.ones(status.shape, bool).at[rows].set(False), cost, jnp.inf)
+    best = jnp.argmin(left)
+    inside = left[best] < outside_cost
+    best_cost = jnp.where(inside, left[best], outside_cost)
+    best_converged = jnp.where(inside, status[best] == CONVERGED, outside_converged)
+    per_start = (y, state, status, steps, cost, ref, stall)
+    picked = jax.tree_util.tree_map(lambda a: a[rows], per_start)
+    k, *done = finish((k, *picked), best_cost, best_converged)
+    merged = jax.tree_util.tree_map(lambda a, b: a.at[rows].set(b), per_start, tuple(done))
+    return (k, *merged)
 
 
 def _cholesky(a: Float[Array, "P P"]) -> Float[Array, "P P"]:
@@ -557,6 +610,7 @@ def multistart_least_squares(
     upper: Any = None,
     early_exit: EarlyExit | None = DEFAULT_EARLY_EXIT,
     linear_solver: str = "qr",
+    lanes: int | Sequence[int] = (),
 ) -> MultiStartResult:
     """Minimise ``0.5 * ||residual_fn(theta, args)||^2`` from every row of ``starts`` at once.
 
@@ -582,6 +636,11 @@ def multistart_least_squares(
             optimistix's criterion and ``max_steps``.
         linear_solver: one of :data:`LINEAR_SOLVERS` for unbounded problems; bounded steps
             always solve the ``P x P`` normal equations by Cholesky.
+        lanes: batch sizes for the tail, decreasing: once at most ``lanes[0]`` starts are
+            still running, step only those in a batch of ``lanes[0]`` rows, then
+            ``lanes[1]``, ... (an int is one size; empty: every start steps, masked, until the
+            last stops). The same per-start results, less work when a few starts run much
+            longer than the rest (a batch's step costs the same for finished rows).
 
     Returns:
         A :class:`MultiStartResult`.
@@ -591,7 +650,8 @@ def multistart_least_squares(
             ``(M, P)`` or not finite, an unknown ``solver``, non-positive ``rtol`` / ``atol``,
             ``max_steps < 1``, bounds with a ``solver`` other than ``"lm"``, bounds of the wrong
             shape, NaN or with ``lower >= upper``, starts
-            outside the bounds, residuals that are NaN/inf at a start, or bad ``early_exit``.
+            outside the bounds, residuals that are NaN/inf at a start, bad ``early_exit`` or
+            ``lanes`` not decreasing positive ints.
     """
     if not callable(residual_fn):
         raise ValueError(f"residual_fn: expected a callable, got {type(residual_fn).__name__}")
@@ -604,6 +664,11 @@ def multistart_least_squares(
     check_positive("rtol", rtol)
     check_positive("atol", atol)
     max_steps = check_int("max_steps", max_steps, minimum=1)
+    lanes = (lanes,) if isinstance(lanes, int) else tuple(lanes)
+    for n in lanes:
+        check_int("lanes", n, minimum=1)
+    if any(a <= b for a, b in zip(lanes[:-1], lanes[1:], strict=True)):
+        raise ValueError(f"lanes: expected decreasing batch sizes, got {lanes}")
     if early_exit is not None:
         if not isinstance(early_exit, EarlyExit):
             raise ValueError(f"early_exit: expected EarlyExit or None, got {early_exit!r}")
@@ -640,5 +705,5 @@ def multistart_least_squares(
         if np.any(bad):
             rows = np.flatnonzero(bad).tolist()
             raise ValueError(f"residual_fn: returned NaN or inf at starts rows {rows}")
-    cfg = _Config(solver, float(rtol), float(atol), max_steps, early_exit, linear_solver)
+    cfg = _Config(solver, float(rtol), float(atol), max_steps, early_exit, linear_solver, lanes)
     return _solve(residual_fn, starts, args, lower, upper, cfg)

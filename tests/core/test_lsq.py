@@ -219,6 +219,37 @@ def test_early_exit_keeps_the_best_solution_and_saves_steps():
     assert statuses <= {CONVERGED, DOMINATED}
 
 
+@pytest.mark.parametrize("bounded", [False, True])
+@pytest.mark.parametrize("lanes", [1, (8, 4, 2, 1), (12, 3)])
+def test_lanes_give_the_same_per_start_results(lanes, bounded):
+    """Gathering the last running starts into smaller batches changes no start's path: values,
+    costs, steps and statuses equal the ungathered loop's, dominated starts (rule 3, whose best
+    may sit outside the gathered rows) included."""
+    starts = np.linspace(-6, 6, 13)[:, None]
+    box = {"lower": -7.0, "upper": 7.0} if bounded else {}
+    plain = multistart_least_squares(wiggle, starts, **box)
+    gathered = multistart_least_squares(wiggle, starts, lanes=lanes, **box)
+    steps = np.asarray(plain.num_steps)
+    assert steps.max() > np.median(steps) > steps.min()  # a tail for the lanes to run
+    assert DOMINATED in set(np.asarray(plain.status).tolist())
+    for field in ("value", "cost", "num_steps", "status", "best_index"):
+        np.testing.assert_array_equal(getattr(gathered, field), getattr(plain, field))
+
+
+def test_lanes_under_vmap_over_problems():
+    datasets = [_decay_data(seed) for seed in range(3)]
+    ts = jnp.stack([jnp.asarray(d[0], jnp.float32) for d in datasets])
+    ys = jnp.stack([jnp.asarray(d[1], jnp.float32) for d in datasets])
+
+    def solve(t, y, lanes):
+        return multistart_least_squares(decay, DECAY_STARTS, (t, y), lanes=lanes)
+
+    plain = jax.vmap(lambda t, y: solve(t, y, ()))(ts, ys)
+    gathered = jax.vmap(lambda t, y: solve(t, y, (2, 1)))(ts, ys)
+    np.testing.assert_array_equal(gathered.value, plain.value)
+    np.testing.assert_array_equal(gathered.num_steps, plain.num_steps)
+
+
 def test_no_retrace_for_new_data_of_the_same_shape():
     traces = []
 
@@ -293,6 +324,8 @@ def nan_residual(p, args):
         ({"lower": np.full(3, -9.0), "upper": np.full(3, 9.0), "solver": "dogleg"}, "solver"),
         ({"early_exit": EarlyExit(patience=0)}, "patience"),
         ({"early_exit": EarlyExit(margin=-1.0)}, "margin"),
+        ({"lanes": 0}, "lanes"),
+        ({"lanes": (2, 4)}, "decreasing"),
         ({"residual_fn": "decay"}, "residual_fn"),
         ({"residual_fn": nan_residual, "starts": np.array([[-1.0, 0.0]])}, "residual_fn"),
     ],
