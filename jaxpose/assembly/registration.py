@@ -35,6 +35,15 @@ frame than running all 25 starts at full resolution, with the best SSE lower (by
 higher in 12.5% (the full-resolution winner's basin ranked below the kept ones on the coarse
 level).
 
+**Parallax (an extension).** Eq. 7's single rigid motion is exact only for faces at one
+height; given the camera's principal point (``principal_point``), multi-level sub-parts are
+registered at full resolution with each height layer moved by its own parallax
+(:mod:`jaxpose.assembly.parallax`), on grids widened for the layer shifts (:func:`grid_size_px`).
+On the test world's four-level tower 190-330 mm off the optical axis this ranks the true state
+above the top-brick-one-stud-off states in RGB and depth, which the single rigid motion does not
+(``tests/assembly/test_parallax.py``); the wider grids and layered residual make registering
+such a sub-part about 14x slower there (4.3 s vs 0.3 s for five tower hypotheses on one segment).
+
 **Scores (eq. 2).** With ``sigma^2`` = 1 (RGB) or 100 (depth) (sec. 5.3.1) and ``N`` the
 present pixel-channels of the whole image, a hypothesis whose sub-parts are pasted at their
 registered poses (overlaps and occlusions between sub-parts ignored, sec. 4.1.1) has
@@ -68,6 +77,13 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from jaxpose._checks import check_array, check_choice, check_int, host_values
+from jaxpose.assembly.parallax import (
+    ParallaxLayers,
+    check_layers,
+    parallax_margin_px,
+    parallax_residuals,
+    render_layers,
+)
 from jaxpose.core.lsq import EarlyExit, multistart_least_squares
 from jaxpose.kernels.bilinear import bilinear_sample
 from jaxpose.render.templates import (
@@ -172,16 +188,20 @@ GRID_LADDER = (24, 32, 48, 64, 96, 128, 192, 256)
 their compiled shapes) recur from frame to frame."""
 
 
-def grid_size_px(boxes: BlockBoxes) -> int:
+def grid_size_px(boxes: BlockBoxes, reach_px: float = 0.0) -> int:
     """The smallest :data:`GRID_LADDER` side that holds ``boxes``' template at any rotation
-    (:func:`template_size_px`); beyond the ladder, that size rounded up to a multiple of 64.
+    (:func:`template_size_px`), with room for the parallax shifts of its layers when the
+    template origin may lie up to ``reach_px`` from the principal point
+    (:func:`jaxpose.assembly.parallax.parallax_margin_px`; 0: no parallax); beyond the ladder,
+    that size rounded up to a multiple of 64.
 
-    The grid of a sub-part depends on the sub-part alone, so its registration (and every
-    hypothesis score built from it) does not depend on which other hypotheses are scored.
+    The grid of a sub-part depends on the sub-part (and the camera) alone, so its registration
+    (and every hypothesis score built from it) does not depend on which other hypotheses are
+    scored.
     """
     if not isinstance(boxes, BlockBoxes):
         raise ValueError(f"boxes: expected a BlockBoxes, got {type(boxes).__name__}")
-    size = template_size_px([boxes])
+    size = template_size_px([boxes], margin_px=4 + parallax_margin_px(boxes, reach_px))
     return next((s for s in GRID_LADDER if s >= size), -(-size // 64) * 64)
 
 
@@ -302,7 +322,7 @@ def _coarse_level(image, present, templates):
 
 @partial(jax.jit, static_argnames="coarse_to_fine")
 def _register_pairs(image, present, templates, offsets, starts, template_of, start_of, count,
-                    coarse_to_fine):  # fmt: skip
+                    coarse_to_fine, parallax, principal):  # fmt: skip
     """The problems ``(templates[template_of[p]], starts[start_of[p]])`` for ``p < count``.
 
     One compiled call for a whole frame. The problems run one after the other in a loop with
@@ -311,7 +331,9 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
     every finished one meanwhile), whereas here each problem stops with its own slowest start,
     measured 2.4x faster per frame on CPU; each problem's R starts stay vmapped (with
     ``coarse_to_fine``, first on the coarse level, then the best :data:`REFINE_STARTS` at full
-    resolution; module docstring).
+    resolution; module docstring). With ``parallax`` (layers of the templates) the
+    full-resolution residual is :func:`~jaxpose.assembly.parallax.parallax_residuals` about
+    the principal point ``principal``; the coarse level keeps the canonical templates.
     """
     num_rotations = starts.shape[1]
     keep = min(REFINE_STARTS, num_rotations) if coarse_to_fine else num_rotations
@@ -333,9 +355,15 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
             _, best = jax.lax.top_k(-coarse.cost, keep)
             start = (coarse.value[best] - to_coarse[1]) / to_coarse[0]
             coarse_steps = coarse.num_steps
-        args = (image, present, templates[template_of[p]], offsets)
+        t = template_of[p]
+        if parallax is None:
+            residuals, args = warp_residuals, (image, present, templates[t], offsets)
+        else:
+            layers, factors, origin = (a[t] for a in parallax)
+            residuals = parallax_residuals
+            args = (image, present, layers, factors, origin, principal, offsets)
         options = COARSE_TO_FINE_OPTIONS if coarse_to_fine else SOLVER_OPTIONS
-        res = multistart_least_squares(warp_residuals, start, args, **options)
+        res = multistart_least_squares(residuals, start, args, **options)
         values, weight = _sample(res.best_value, image, present, offsets)
         sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
         new = (res.best_value, 2 * res.best_cost, sse_zero, res.num_steps, coarse_steps)
@@ -353,17 +381,28 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
     return jax.lax.fori_loop(0, count, body, out)
 
 
-def _register_all(image, present, templates, offsets, starts, coarse_to_fine) -> Registration:
+def _register_all(image, present, templates, offsets, starts, coarse_to_fine, parallax,
+                  principal) -> Registration:  # fmt: skip
     """Every template (T) x segment (K) problem, R starts each, in one compiled call whose
-    array shapes are padded to powers of two (:func:`_capacity`)."""
+    array shapes (templates, segments, parallax layers) are padded to powers of two
+    (:func:`_capacity`)."""
     num_t, num_k = templates.shape[0], starts.shape[0]
     cap_t, cap_k = _capacity(num_t), _capacity(num_k)
     templates = jnp.pad(templates, ((0, cap_t - num_t), (0, 0), (0, 0)))
+    if parallax is not None:
+        num_l = parallax.layers.shape[1]
+        extra = ((0, cap_t - num_t), (0, _capacity(num_l) - num_l))
+        parallax = ParallaxLayers(
+            jnp.pad(parallax.layers, extra + ((0, 0),) * 3),
+            jnp.pad(parallax.factors, extra),
+            jnp.pad(parallax.origin, ((0, cap_t - num_t), (0, 0))),
+        )
     starts = jnp.pad(starts, ((0, cap_k - num_k), (0, 0), (0, 0)))
     template_of, start_of = np.divmod(np.arange(cap_t * cap_k), num_k)
     out = _register_pairs(image, present, templates, offsets, starts,
                           np.minimum(template_of, cap_t - 1).astype(np.int32),
-                          start_of.astype(np.int32), num_t * num_k, coarse_to_fine)  # fmt: skip
+                          start_of.astype(np.int32), num_t * num_k, coarse_to_fine, parallax,
+                          principal)  # fmt: skip
     count = num_t * num_k
     shapes = ((num_t, num_k, 3), (num_t, num_k), (num_t, num_k), (num_t, num_k, -1),
               (num_t, num_k, -1))  # fmt: skip
@@ -389,6 +428,8 @@ def register(
     *,
     num_rotations: int = NUM_ROTATIONS,
     coarse_to_fine: bool = True,
+    parallax: ParallaxLayers | None = None,
+    principal_point: Any = None,
 ) -> Registration:
     """Register every template from every segment centroid (eq. 7, sec. 5.3.2), one call.
 
@@ -402,6 +443,10 @@ def register(
         coarse_to_fine: run the starts on the coarse level first and refine the best
             :data:`REFINE_STARTS` (module docstring); ``False`` runs every start at full
             resolution, as sec. 5.3.2.
+        parallax: the templates' height layers (:func:`jaxpose.assembly.parallax.render_layers`
+            on the same grid): the full-resolution residual then moves each layer by its own
+            parallax (:mod:`jaxpose.assembly.parallax`); ``None``: eq. 7's single rigid motion.
+        principal_point: ``(2,)`` ``(x, y)`` px, required with ``parallax``.
 
     Returns:
         A :class:`Registration`. One compiled call; template and segment counts are padded
@@ -411,7 +456,8 @@ def register(
     Raises:
         ValueError: naming the argument, on wrong shapes, NaN/inf, a non-bool ``missing``,
             non-square or channel-mismatched templates, an odd template side with
-            ``coarse_to_fine``, or ``num_rotations < 1``.
+            ``coarse_to_fine``, ``num_rotations < 1``, or ``parallax`` / ``principal_point``
+            missing one another or not matching the templates.
     """
     image, present = _check_image(image, missing)
     dims = {"C": image.shape[2]}
@@ -423,10 +469,18 @@ def register(
             f"templates: expected an even grid side S (the coarse level halves "
             f"it), got S = {dims['S']}"
         )
+    if (parallax is None) != (principal_point is None):
+        raise ValueError("parallax, principal_point: give both or neither")
+    if parallax is not None:
+        check_layers(parallax, templates.shape[0], dims["S"], dims["C"])
+        principal_point = check_array("principal_point", principal_point, (2,)).astype(
+            image.dtype
+        )
     starts = registration_starts(centroids, num_rotations)
     offsets = template_offsets(dims["S"])
     flat = templates.reshape(templates.shape[0], -1, dims["C"])
-    return _register_all(image, present, flat, offsets, starts, coarse_to_fine)
+    return _register_all(image, present, flat, offsets, starts, coarse_to_fine, parallax,
+                         principal_point)  # fmt: skip
 
 
 def assign(cost: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -504,23 +558,44 @@ def _part_key(boxes: BlockBoxes) -> tuple:
     return tuple((a.dtype.str, a.shape, a.tobytes()) for a in map(np.asarray, boxes))
 
 
-def _register_distinct(image, missing, parts, centroids, modality, options):
+PARALLAX_DRIFT_PX = 16.0
+"""How far (px) a registered template origin may end from its segment centroid for the grid
+margin of the parallax shifts (:func:`_reach_px`); beyond it the outer layers may be cut."""
+
+
+def _reach_px(boxes: BlockBoxes, centroids: np.ndarray, principal: np.ndarray) -> float:
+    """A bound on ``|tau - c - R o|`` (:mod:`jaxpose.assembly.parallax`) for registrations
+    started at ``centroids``: the farthest centroid from the principal point, plus
+    :data:`PARALLAX_DRIFT_PX` and the template origin's ``|o|``."""
+    origin = np.asarray(footprint_centroid_px(boxes), np.float64)
+    farthest = float(np.max(np.linalg.norm(np.asarray(centroids) - principal, axis=1)))
+    return farthest + PARALLAX_DRIFT_PX + float(np.linalg.norm(origin))
+
+
+def _register_distinct(image, missing, parts, centroids, modality, options, principal):
     """Gains ``(D, K)`` and poses ``(D, K, 3)`` of distinct ``parts``, one compiled
-    :func:`register` call per grid size (:func:`grid_size_px`)."""
+    :func:`register` call per grid size (:func:`grid_size_px`); with a ``principal`` point
+    the layers of multi-level parts move with their parallax."""
     gain = np.zeros((len(parts), len(centroids)))
     pose = np.zeros((len(parts), len(centroids), 3))
     buckets: dict[int, list[int]] = {}
     for i, boxes in enumerate(parts):
-        buckets.setdefault(grid_size_px(boxes), []).append(i)
+        reach = 0.0 if principal is None else _reach_px(boxes, centroids, principal)
+        buckets.setdefault(grid_size_px(boxes, reach), []).append(i)
     for size, members in sorted(buckets.items()):
-        templates = render_parts([parts[i] for i in members], size, modality)
-        reg = register(image, missing, templates, centroids, **options)
+        chosen = [parts[i] for i in members]
+        templates = render_parts(chosen, size, modality)
+        camera = {}
+        if principal is not None:
+            camera = {"parallax": render_layers(chosen, size, modality),
+                      "principal_point": principal}  # fmt: skip
+        reg = register(image, missing, templates, centroids, **options, **camera)
         gain[members] = np.asarray(reg.sse_zero - reg.sse, np.float64)
         pose[members] = np.asarray(reg.pose)
     return gain, pose
 
 
-def _score_modality(image, missing, hypotheses, centroids, modality, options):
+def _score_modality(image, missing, hypotheses, centroids, modality, options, principal):
     image, present = _check_image(image, missing)
     sigma2 = SIGMA2[modality]
     num = float(np.asarray(present).sum()) * image.shape[2]
@@ -540,7 +615,8 @@ def _score_modality(image, missing, hypotheses, centroids, modality, options):
             rows.append(index[key])
         which.append(np.array(rows, int))
     if parts and len(centroids):
-        gain_all, pose_all = _register_distinct(image, missing, parts, centroids, modality, options)
+        gain_all, pose_all = _register_distinct(image, missing, parts, centroids, modality,
+                                                options, principal)  # fmt: skip
     log_lik, segments, poses = [], [], []
     for rows_of in which:
         count = len(rows_of)
@@ -569,6 +645,7 @@ def score_hypotheses(
     modality: str = "rgb",
     num_rotations: int = NUM_ROTATIONS,
     coarse_to_fine: bool = True,
+    principal_point: Any = None,
 ) -> HypothesisScores:
     """Score a frame's state hypotheses by registration (sec. 4.2.2) and eq. 2.
 
@@ -584,6 +661,9 @@ def score_hypotheses(
         modality: ``"rgb"``, ``"depth"`` or ``"combined"`` (sum of the two log-probabilities).
         num_rotations: rotation starts per centroid.
         coarse_to_fine: :func:`register`'s option.
+        principal_point: ``(2,)`` ``(x, y)`` px of the camera: multi-level sub-parts are then
+            registered with the parallax of their layers (:mod:`jaxpose.assembly.parallax`);
+            ``None``: eq. 7's single rigid motion for every sub-part.
 
     Returns:
         A :class:`HypothesisScores`. Each distinct sub-part (equal :class:`BlockBoxes`) is
@@ -612,8 +692,11 @@ def score_hypotheses(
         if images[name] is None:
             raise ValueError(f"{name}: required for modality={modality!r}")
     options = {"num_rotations": num_rotations, "coarse_to_fine": coarse_to_fine}
+    principal = None
+    if principal_point is not None:
+        principal = np.asarray(check_array("principal_point", principal_point, (2,)), np.float64)
     results = [
-        _score_modality(images[name], missing, hypotheses, centroids, name, options)
+        _score_modality(images[name], missing, hypotheses, centroids, name, options, principal)
         for name in used
     ]
     log_lik = sum(r[0] for r in results)

@@ -114,6 +114,11 @@ class ParserSettings(NamedTuple):
         num_rotations: rotation starts per proposal centroid (25 in sec. 5.3.2).
         coarse_to_fine: register on a coarse image level first and refine the best starts
             (``jaxpose.assembly.registration``; a deviation from sec. 5.3.2 for speed).
+        parallax: move each height layer of a multi-level sub-part by its own parallax about
+            the video's principal point (``jaxpose.assembly.parallax``, an extension of eq.
+            7); off by default: it fixes the depth registration of tall towers far from the
+            optical axis, but grows the template grids of multi-level sub-parts and costs
+            several times the registration time.
         plane_seed: seed of the RANSAC samples (the fit is deterministic per frame).
     """
 
@@ -123,6 +128,7 @@ class ParserSettings(NamedTuple):
     min_saturation: float = DEFAULT_MIN_SATURATION
     num_rotations: int = NUM_ROTATIONS
     coarse_to_fine: bool = True
+    parallax: bool = False
     plane_seed: int = 0
 
 
@@ -141,6 +147,8 @@ def _check_settings(settings: Any) -> ParserSettings:
     if not isinstance(settings.coarse_to_fine, bool):
         raise ValueError(f"settings.coarse_to_fine: expected a bool, got "
                          f"{settings.coarse_to_fine!r}")
+    if not isinstance(settings.parallax, bool):
+        raise ValueError(f"settings.parallax: expected a bool, got {settings.parallax!r}")
     check_int("settings.plane_seed", settings.plane_seed, minimum=0)
     return settings
 
@@ -532,6 +540,7 @@ def score_modalities(
         scored = np.ones((len(chosen), num_states), bool)
 
     hypotheses = model.hypotheses()
+    principal = folder.intrinsics.K[:2, 2] if model.settings.parallax else None
     timings = {base: dict.fromkeys(_STAGES[:-1], 0.0) for base in bases}
     log_lik = {base: np.full(scored.shape, -np.inf) for base in bases}
     poses = {base: [] for base in bases}
@@ -554,6 +563,7 @@ def score_modalities(
                 modality=base,
                 num_rotations=model.settings.num_rotations,
                 coarse_to_fine=model.settings.coarse_to_fine,
+                principal_point=principal,
             )
             timings[base]["register"] += time.perf_counter() - t0
             log_lik[base][t, states] = scores.log_lik

@@ -145,6 +145,9 @@ def test_bad_inputs(world, tmp_path):
         ap.AssemblyModel.train([], jax.random.key(0))
     with pytest.raises(ValueError, match="key"):
         ap.AssemblyModel.train([root / "test"], 0)
+    with pytest.raises(ValueError, match="settings.parallax"):
+        ap.AssemblyModel.train([root / "test"], jax.random.key(0),
+                               settings=ap.ParserSettings(parallax=1))  # fmt: skip
     with pytest.raises(FileNotFoundError):
         ap.score_video(model, tmp_path / "nowhere")
     with pytest.raises(ValueError, match="rgb: expected uint8"):
