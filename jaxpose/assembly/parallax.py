@@ -203,14 +203,14 @@ def parallax_residuals(pose: Float[Array, 3], args: tuple) -> Float[Array, " S2C
     return (weight[:, None] * (values - model)).ravel()
 
 
-def check_layers(parallax: ParallaxLayers, num_templates: int, size: int, channels: int) -> None:
-    """Raise ``ValueError`` naming ``parallax`` unless it matches ``T`` templates of side ``S``
-    and ``C`` channels."""
+def check_layers(parallax: ParallaxLayers, num_templates: int, channels: int) -> None:
+    """Raise ``ValueError`` naming ``parallax`` unless it holds ``T`` templates of ``C``
+    channels on square grids."""
     if not isinstance(parallax, ParallaxLayers):
         raise ValueError(
             f"parallax: expected ParallaxLayers or None, got {type(parallax).__name__}"
         )
-    dims = {"T": num_templates, "S": size, "C1": channels + 1}
+    dims = {"T": num_templates, "C1": channels + 1}
     check_array("parallax.layers", parallax.layers, ("T", None, "S", "S", "C1"), dims=dims)
     dims["L"] = parallax.layers.shape[1]
     check_array("parallax.factors", parallax.factors, ("T", "L"), dims=dims)

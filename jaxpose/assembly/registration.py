@@ -38,7 +38,8 @@ level).
 **Parallax (an extension).** Eq. 7's single rigid motion is exact only for faces at one
 height; given the camera's principal point (``principal_point``), multi-level sub-parts are
 registered at full resolution with each height layer moved by its own parallax
-(:mod:`jaxpose.assembly.parallax`), on grids widened for the layer shifts (:func:`grid_size_px`).
+(:mod:`jaxpose.assembly.parallax`) on grids widened for the layer shifts (:func:`grid_size_px`;
+the coarse level keeps the canonical templates on the usual grids).
 On the test world's four-level tower 190-330 mm off the optical axis this ranks the true state
 above the top-brick-one-stud-off states in RGB and depth, which the single rigid motion does not
 (``tests/assembly/test_parallax.py``); the wider grids and layered residual make registering
@@ -80,6 +81,7 @@ from jaxpose._checks import check_array, check_choice, check_int, host_values
 from jaxpose.assembly.parallax import (
     ParallaxLayers,
     check_layers,
+    layer_heights,
     parallax_margin_px,
     parallax_residuals,
     render_layers,
@@ -331,9 +333,10 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
     every finished one meanwhile), whereas here each problem stops with its own slowest start,
     measured 2.4x faster per frame on CPU; each problem's R starts stay vmapped (with
     ``coarse_to_fine``, first on the coarse level, then the best :data:`REFINE_STARTS` at full
-    resolution; module docstring). With ``parallax`` (layers of the templates) the
-    full-resolution residual is :func:`~jaxpose.assembly.parallax.parallax_residuals` about
-    the principal point ``principal``; the coarse level keeps the canonical templates.
+    resolution; module docstring). With ``parallax`` (layers of the templates, on a grid of
+    their own, whose ``offsets`` are given) the full-resolution residual is
+    :func:`~jaxpose.assembly.parallax.parallax_residuals` about the principal point
+    ``principal``; the coarse level keeps the canonical templates on their grid.
     """
     num_rotations = starts.shape[1]
     keep = min(REFINE_STARTS, num_rotations) if coarse_to_fine else num_rotations
@@ -443,9 +446,11 @@ def register(
         coarse_to_fine: run the starts on the coarse level first and refine the best
             :data:`REFINE_STARTS` (module docstring); ``False`` runs every start at full
             resolution, as sec. 5.3.2.
-        parallax: the templates' height layers (:func:`jaxpose.assembly.parallax.render_layers`
-            on the same grid): the full-resolution residual then moves each layer by its own
-            parallax (:mod:`jaxpose.assembly.parallax`); ``None``: eq. 7's single rigid motion.
+        parallax: the templates' height layers (:func:`jaxpose.assembly.parallax.render_layers`,
+            on a grid of any side, usually wider for the layer shifts): the full-resolution
+            residual then moves each layer by its own parallax (:mod:`jaxpose.assembly.parallax`)
+            on that grid, and ``templates`` serve the coarse level only; ``None``: eq. 7's
+            single rigid motion.
         principal_point: ``(2,)`` ``(x, y)`` px, required with ``parallax``.
 
     Returns:
@@ -472,12 +477,12 @@ def register(
     if (parallax is None) != (principal_point is None):
         raise ValueError("parallax, principal_point: give both or neither")
     if parallax is not None:
-        check_layers(parallax, templates.shape[0], dims["S"], dims["C"])
+        check_layers(parallax, templates.shape[0], dims["C"])
         principal_point = check_array("principal_point", principal_point, (2,)).astype(
             image.dtype
         )
     starts = registration_starts(centroids, num_rotations)
-    offsets = template_offsets(dims["S"])
+    offsets = template_offsets(dims["S"] if parallax is None else parallax.layers.shape[2])
     flat = templates.reshape(templates.shape[0], -1, dims["C"])
     return _register_all(image, present, flat, offsets, starts, coarse_to_fine, parallax,
                          principal_point)  # fmt: skip
@@ -578,16 +583,18 @@ def _register_distinct(image, missing, parts, centroids, modality, options, prin
     the layers of multi-level parts move with their parallax."""
     gain = np.zeros((len(parts), len(centroids)))
     pose = np.zeros((len(parts), len(centroids), 3))
-    buckets: dict[int, list[int]] = {}
+    buckets: dict[tuple[int, int], list[int]] = {}
     for i, boxes in enumerate(parts):
-        reach = 0.0 if principal is None else _reach_px(boxes, centroids, principal)
-        buckets.setdefault(grid_size_px(boxes, reach), []).append(i)
-    for size, members in sorted(buckets.items()):
+        size = grid_size_px(boxes)
+        layered = principal is not None and len(layer_heights(boxes)) > 1
+        wide = grid_size_px(boxes, _reach_px(boxes, centroids, principal)) if layered else 0
+        buckets.setdefault((size, wide), []).append(i)
+    for (size, wide), members in sorted(buckets.items()):
         chosen = [parts[i] for i in members]
         templates = render_parts(chosen, size, modality)
         camera = {}
-        if principal is not None:
-            camera = {"parallax": render_layers(chosen, size, modality),
+        if wide:
+            camera = {"parallax": render_layers(chosen, wide, modality),
                       "principal_point": principal}  # fmt: skip
         reg = register(image, missing, templates, centroids, **options, **camera)
         gain[members] = np.asarray(reg.sse_zero - reg.sse, np.float64)
