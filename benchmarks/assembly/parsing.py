@@ -101,13 +101,17 @@ def _score_all(model: AssemblyModel, folders, desc: str) -> tuple[list[dict], fl
 
 
 def run(
-    quick: bool = False, kinds: tuple[str, ...] = ("controlled", "child"), limit: int | None = None
+    quick: bool = False,
+    kinds: tuple[str, ...] = ("controlled", "child"),
+    limit: int | None = None,
+    parallax: bool = False,
 ) -> dict:
     """Tables 1-2 and the Fig. 8 sweep (module docstring).
 
     ``kinds`` selects the tables; ``limit`` decodes and scores only the first ``limit`` videos
     of each (a partial table, e.g. from the videos already in the score cache; training is
-    unchanged). The full protocol is ``limit=None``.
+    unchanged). The full protocol is ``limit=None``. ``parallax`` registers multi-level
+    sub-parts with the parallax of their layers (``ParserSettings.parallax``).
     """
     if limit is not None and (not isinstance(limit, int) or limit < 1):
         raise ValueError(f"limit: expected a positive int or None, got {limit!r}")
@@ -124,7 +128,9 @@ def run(
     child = open_set(video_set("child", size["child"], CHILD_SEED, quick=quick))
     plans = [video_plan(i, CHILD_SEED) for i in range(size["child"], size["child_sequences"])]
     scripts = [state_sequence(target, "child", seed) for target, seed in plans]
-    settings = ParserSettings(num_rotations=size["num_rotations"])
+    if not isinstance(parallax, bool):
+        raise ValueError(f"parallax: expected a bool, got {parallax!r}")
+    settings = ParserSettings(num_rotations=size["num_rotations"], parallax=parallax)
     key = jax.random.key(0)
     full = AssemblyModel.train(child, key, settings=settings, sequences=scripts)
     union = full.space
@@ -184,6 +190,7 @@ def run(
         "keyframes": frames,
         "num_rotations": settings.num_rotations,
         "coarse_to_fine": settings.coarse_to_fine,
+        "parallax": settings.parallax,
         "register_s_per_keyframe": sum(seconds.values()) / max(sum(frames.values()), 1),
         "total_s": time.perf_counter() - start,
     }
@@ -202,9 +209,15 @@ if __name__ == "__main__":
     cli.add_argument("--kinds", nargs="+", default=["controlled", "child"],
                      choices=["controlled", "child"])  # fmt: skip
     cli.add_argument("--limit", type=int, help="decode only the first LIMIT videos of each kind")
+    cli.add_argument(
+        "--parallax",
+        action="store_true",
+        help="move the layers of multi-level sub-parts by their parallax",
+    )
     cli.add_argument("--json", help="write the result here")
     options = cli.parse_args()
-    out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit)
+    out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit,
+              parallax=options.parallax)  # fmt: skip
     print(json.dumps(out, indent=2))
     if options.json:
         write_json_atomic(Path(options.json), out)
