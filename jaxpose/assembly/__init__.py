@@ -12,4 +12,7 @@ Submodules:
     state_space  ``StateSpace`` (the states seen in training plus the empty state at index 0),
                  the transition model of sec. 5.3.2 and the six ``TARGET_MODELS`` with their
                  building orders.
+    registration template registration (eq. 7, sec. 5.3.2) and hypothesis scores (eq. 2).
+    parallax     height layers of multi-level sub-parts moved by their own parallax about the
+                 principal point (an opt-in extension of eq. 7).
 """
