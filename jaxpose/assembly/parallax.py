@@ -30,13 +30,14 @@ sampled where its own motion puts it (highest layer first):
     M(u) = sum_l V_l(u - d_l) prod_{m above l} (1 - A_m(u - d_m)),
     d_l = R^T k_l (tau - c - R o),
 
-and the residual is ``r(u) = w(x) (I(x) - M(u))`` as in eq. 7. At ``d = 0`` the composite is
+and the residual is ``r(u) = w(x) (I(x) - M(u))`` as in eq. 7
+(:func:`jaxpose.assembly.registration.layered_residuals`). At ``d = 0`` the composite is
 the canonical template (the layers partition its faces and the soft z-order of
 :mod:`jaxpose.render.templates` composites faces in the same order), so one-level sub-parts
 register exactly as before. Hidden side faces and lens distortion stay out of the model.
 
 Public API: ``ParallaxLayers``, ``layer_heights``, ``parallax_margin_px``, ``render_layers``,
-``parallax_residuals``, ``check_layers``.
+``parallax_model``, ``check_layers``.
 """
 
 from __future__ import annotations
@@ -63,13 +64,13 @@ __all__ = [
     "layer_heights",
     "parallax_margin_px",
     "render_layers",
-    "parallax_residuals",
+    "parallax_model",
     "check_layers",
 ]
 
 
 class ParallaxLayers(NamedTuple):
-    """Height layers of ``T`` templates for :func:`parallax_residuals`.
+    """Height layers of ``T`` templates for :func:`parallax_model`.
 
     Attributes:
         layers: ``(T, L, S, S, C + 1)`` per layer (highest first) its premultiplied value
@@ -179,28 +180,30 @@ def _composite(layers: Float[Array, "L N C1"]) -> Float[Array, "N C"]:
     return jnp.sum(transmit[..., None] * layers[..., :-1], axis=0)
 
 
-def parallax_residuals(pose: Float[Array, 3], args: tuple) -> Float[Array, " S2C"]:
-    """Residuals ``w(x) (I(x) - M(u))`` of the layered model (module docstring), flat.
+def parallax_model(
+    pose: Float[Array, 3],
+    layers: Float[Array, "L S S C1"],
+    factors: Float[Array, " L"],
+    origin: Float[Array, 2],
+    principal: Float[Array, 2],
+    offsets: Float[Array, "S2 2"],
+) -> Float[Array, "S2 C"]:
+    """The layered model ``M(u)`` (module docstring) at the grid ``offsets`` of eq. 7.
 
     Args:
         pose: ``(theta [rad], tx [px], ty [px])``, ``tau`` at the reference height.
-        args: ``(image (H, W, C), present (H, W) float, layers (L, S, S, C + 1),
-            factors (L,), origin (2,), principal_point (2,) (x, y) px, offsets (S*S, 2))``.
+        layers, factors, origin: one template's rows of :class:`ParallaxLayers`.
+        principal: the principal point ``(x, y)``, px.
+        offsets: ``(S*S, 2)`` template offsets ``u`` of the residual grid.
     """
-    image, present, layers, factors, origin, principal, offsets = args
     cos, sin = jnp.cos(pose[0]), jnp.sin(pose[0])
     rot = jnp.array([[cos, -sin], [sin, cos]])
-    x = offsets @ rot.T + pose[1:]
-    values, valid = bilinear_sample(image, x)
-    weight, _ = bilinear_sample(present, x)
-    weight = jnp.where(valid, weight, 0.0)
     lever = pose[1:] - principal - rot @ origin  # tau - c - R o
     shifts = factors[:, None] * (lever @ rot)  # (L, 2): R^T k_l (tau - c - R o)
     centre = (layers.shape[1] - 1) / 2
     grid = offsets[None] - shifts[:, None] + centre  # (L, S2, 2) layer grid (x, y)
     sampled = jax.vmap(lambda layer, at: bilinear_sample(layer, at)[0])(layers, grid)
-    model = _composite(sampled)
-    return (weight[:, None] * (values - model)).ravel()
+    return _composite(sampled)
 
 
 def check_layers(parallax: ParallaxLayers, num_templates: int, channels: int) -> None:

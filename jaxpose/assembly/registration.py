@@ -63,7 +63,8 @@ separately (sec. 5.3.2).
 Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``SOLVER_OPTIONS``,
 ``COARSE_TO_FINE_OPTIONS``, ``template_size_px``, ``GRID_LADDER``, ``grid_size_px``,
 ``render_parts``, ``template_offsets``, ``registration_starts``, ``warp_residuals``,
-``Registration``, ``register``, ``assign``, ``HypothesisScores``, ``score_hypotheses``.
+``layered_residuals``, ``Registration``, ``register``, ``assign``, ``HypothesisScores``,
+``score_hypotheses``.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ from jaxpose.assembly.parallax import (
     check_layers,
     layer_heights,
     parallax_margin_px,
-    parallax_residuals,
+    parallax_model,
     render_layers,
 )
 from jaxpose.core.lsq import EarlyExit, multistart_least_squares
@@ -109,6 +110,7 @@ __all__ = [
     "template_offsets",
     "registration_starts",
     "warp_residuals",
+    "layered_residuals",
     "Registration",
     "register",
     "assign",
@@ -273,6 +275,21 @@ def warp_residuals(pose: Float[Array, 3], args: tuple) -> Float[Array, " S2C"]:
     return (weight[:, None] * (values - template)).ravel()
 
 
+def layered_residuals(pose: Float[Array, 3], args: tuple) -> Float[Array, " S2C"]:
+    """Residuals ``w(x) (I(x) - M(u))`` of eq. 7 with the layered parallax model ``M``
+    (:func:`jaxpose.assembly.parallax.parallax_model`) in place of the template, flattened.
+
+    Args:
+        pose: ``(theta [rad], tx [px], ty [px])``, ``tau`` at the reference height.
+        args: ``(image (H, W, C), present (H, W) float, layers (L, S, S, C + 1),
+            factors (L,), origin (2,), principal_point (2,) (x, y) px, offsets (S*S, 2))``.
+    """
+    image, present, layers, factors, origin, principal, offsets = args
+    values, weight = _sample(pose, image, present, offsets)
+    model = parallax_model(pose, layers, factors, origin, principal, offsets)
+    return (weight[:, None] * (values - model)).ravel()
+
+
 class Registration(NamedTuple):
     """Best poses and SSEs of every (template, segment) pair.
 
@@ -335,7 +352,7 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
     ``coarse_to_fine``, first on the coarse level, then the best :data:`REFINE_STARTS` at full
     resolution; module docstring). With ``parallax`` (layers of the templates, on a grid of
     their own, whose ``offsets`` are given) the full-resolution residual is
-    :func:`~jaxpose.assembly.parallax.parallax_residuals` about the principal point
+    :func:`layered_residuals` about the principal point
     ``principal``; the coarse level keeps the canonical templates on their grid.
     """
     num_rotations = starts.shape[1]
@@ -363,7 +380,7 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
             residuals, args = warp_residuals, (image, present, templates[t], offsets)
         else:
             layers, factors, origin = (a[t] for a in parallax)
-            residuals = parallax_residuals
+            residuals = layered_residuals
             args = (image, present, layers, factors, origin, principal, offsets)
         options = COARSE_TO_FINE_OPTIONS if coarse_to_fine else SOLVER_OPTIONS
         res = multistart_least_squares(residuals, start, args, **options)

@@ -303,10 +303,7 @@ def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
             status, steps, ref, stall = _where(
                 running, (status_new, steps_new, ref_new, stall_new), (status, steps, ref, stall))
             if rule is not None:
-                best = jnp.argmin(cost)
-                inside = cost[best] <= outside_cost
-                best_cost = jnp.where(inside, cost[best], outside_cost)
-                best_converged = jnp.where(inside, status[best] == CONVERGED, outside_converged)
+                best_cost, best_converged = _best(cost, status, outside_cost, outside_converged)
                 dominated = (
                     (status == _RUNNING)
                     & best_converged
@@ -333,6 +330,15 @@ def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
     return _Outcome(y, cost, steps, status)
 
 
+def _best(cost, status, outside_cost, outside_converged):
+    """The lowest of ``cost`` and ``outside_cost``, and whether its start has converged (ties
+    go to ``cost``, the rows an ungathered loop would have seen first)."""
+    best = jnp.argmin(cost)
+    inside = cost[best] <= outside_cost
+    return (jnp.where(inside, cost[best], outside_cost),
+            jnp.where(inside, status[best] == CONVERGED, outside_converged))  # fmt: skip
+
+
 def _gather(carry, lanes: int, outside_cost, outside_converged, finish):
     """Run ``finish`` on the ``lanes`` rows of ``carry`` that hold every running start.
 
@@ -345,10 +351,7 @@ def _gather(carry, lanes: int, outside_cost, outside_converged, finish):
     k, y, state, status, steps, cost, ref, stall = carry
     rows = jnp.argsort(status != _RUNNING, stable=True)[:lanes]
     left = jnp.where(jnp.ones(status.shape, bool).at[rows].set(False), cost, jnp.inf)
-    best = jnp.argmin(left)
-    inside = left[best] < outside_cost
-    best_cost = jnp.where(inside, left[best], outside_cost)
-    best_converged = jnp.where(inside, status[best] == CONVERGED, outside_converged)
+    best_cost, best_converged = _best(left, status, outside_cost, outside_converged)
     per_start = (y, state, status, steps, cost, ref, stall)
     picked = jax.tree_util.tree_map(lambda a: a[rows], per_start)
     k, *done = finish((k, *picked), best_cost, best_converged)

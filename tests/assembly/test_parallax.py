@@ -69,7 +69,7 @@ def test_no_shift_on_the_axis_or_for_one_level():
         offsets = reg.template_offsets(size)
         args = (image, present, layers.layers[0], layers.factors[0], layers.origin[0],
                 jnp.asarray(principal, jnp.float32), offsets)  # fmt: skip
-        ours = px.parallax_residuals(pose, args)
+        ours = reg.layered_residuals(pose, args)
         plain = reg.warp_residuals(pose, (image, present, template, offsets))
         np.testing.assert_allclose(ours, plain, atol=1e-4)
 
@@ -92,7 +92,7 @@ def test_residual_gradient_matches_finite_differences():
             jnp.array([20.0, 15.0]), reg.template_offsets(size))  # fmt: skip
 
     def sse(pose):
-        return jnp.sum(px.parallax_residuals(pose, args) ** 2)
+        return jnp.sum(reg.layered_residuals(pose, args) ** 2)
 
     pose = jnp.array([0.7, 70.3, 45.6])
     grad = np.asarray(jax.grad(sse)(pose))
