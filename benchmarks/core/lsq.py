@@ -47,10 +47,14 @@ NUM_STARTS = 25
 NOISE = 0.05
 # Tolerances in the problem's units (intensities in [0, 1], pixels, radians): steps below 1e-4
 # px / rad and residual changes below 1e-4 are converged; the float32 cost plateau is reached
-# within a few steps, so 5 non-improving steps end a start; normal equations (3 parameters,
-# 4,800 residuals) are cheaper than a QR of the tall Jacobian.
-JAXPOSE_OPTIONS = {"rtol": 1e-4, "atol": 1e-4, "early_exit": EarlyExit(patience=5),
-                   "linear_solver": "cholesky"}
+# within a few steps, so 5 non-improving steps end a start; after the default 10 steps a start
+# 10% above the best start's current cost stops (rule 3 without waiting for the best start to
+# converge, which here takes 19-22 steps); the last few running starts go on in a gathered
+# batch of 8, 4, 2, 1 rows; normal equations (3 parameters, 4,800 residuals) are cheaper than a
+# QR of the tall Jacobian.
+JAXPOSE_OPTIONS = {"rtol": 1e-4, "atol": 1e-4,
+                   "early_exit": EarlyExit(patience=5, wait_for_best=False),
+                   "lanes": (8, 4, 2, 1), "linear_solver": "cholesky"}
 
 
 def _downsample(img: np.ndarray, factor: int) -> np.ndarray:

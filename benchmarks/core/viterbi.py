@@ -5,7 +5,11 @@ rows, times (best wall time, seconds, after a warm-up call where the peer compil
 the best of at least 5 calls and of at least ``MIN_TOTAL_S`` of calls, for every side alike):
 
 * ``jaxpose_s``: ``jaxpose.core.hmm.max_sum`` (batch 1) / ``max_sum_batch`` (batch 32),
-  sequential schedule, G = 0, including boundary validation;
+  sequential schedule, G = 0, including boundary validation; ``max_sum_batch`` runs with its
+  default ``threads`` (every core of the process, ``jaxpose_threads``), i.e. the batch split
+  into shards decoded side by side on host threads;
+* ``jaxpose_one_call_s`` (batch 32): ``max_sum_batch(threads=1)``, the whole batch in one
+  compiled call on the calling thread;
 * ``jaxpose_associative_s``: the parallel-in-time schedule (O(T S^3) work; ``None`` with a
   ``note`` where it does not fit this machine);
 * ``jaxpose_compile_s``: the first sequential call, compilation included;
@@ -16,7 +20,8 @@ the best of at least 5 calls and of at least ``MIN_TOTAL_S`` of calls, for every
 
 Peers get their own input format precomputed outside the timing (probabilities for dynamax and
 hmmlearn, float64 for numpy). ``paths_equal`` says whether every peer (and the associative
-schedule where run) returns exactly jaxpose's paths (``paths_equal_by_peer`` per peer);
+schedule where run, and the one-call decode at batch 32) returns exactly jaxpose's paths
+(``paths_equal_by_peer`` per peer);
 ``score_deficit_by_peer`` is the worst float64 log p(I, s) of a peer's path minus jaxpose's
 (> 0: the peer found a better path; float32 rounding shows as ~1e-3). Ratios are peer time /
 jaxpose time.
@@ -34,6 +39,7 @@ from hmmlearn import _hmmc
 from tqdm import tqdm
 
 from benchmarks._timing import best_time, ratio
+from jaxpose._threads import available_cores
 from jaxpose.core.hmm import max_sum, max_sum_batch
 
 NUM_STEPS = 1000
@@ -115,6 +121,11 @@ def _config(num_states: int, batch: int, repeats: int, max_associative_ops: floa
     record["jaxpose_compile_s"] = _time_first(ours("sequential"))
     record["jaxpose_s"], paths = _timed(ours("sequential"), repeats)
     peers = {}
+    if batch > 1:
+        record["jaxpose_threads"] = available_cores()
+        record["jaxpose_one_call_s"], peers["one_call"] = _timed(
+            lambda: max_sum_batch(log_pi32, log_a32, log_lik32, threads=1).path, repeats
+        )
 
     work = 2.0 * batch * NUM_STEPS * num_states**3
     if work <= max_associative_ops:

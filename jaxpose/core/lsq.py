@@ -33,7 +33,11 @@ when (documented rule, see :class:`EarlyExit`):
    exceeds ``(1 + margin)`` times the best cost (``DOMINATED``). Levenberg-Marquardt never
    increases a start's cost, so such a start can only still win by descending past the best
    later; ``margin`` and ``min_steps`` bound how aggressive this is and ``early_exit=None``
-   switches rules 2-3 off (then only the Cauchy criterion and ``max_steps`` stop a start),
+   switches rules 2-3 off (then only the Cauchy criterion and ``max_steps`` stop a start).
+   With ``EarlyExit(wait_for_best=False)`` the best start need not have converged: its cost
+   only falls, so a start above ``(1 + margin)`` times its current cost is also above that
+   multiple of its final cost, and the dominated starts stop as soon as ``min_steps`` allows
+   instead of waiting for the best one to finish,
 4. or it runs out of steps (``MAX_STEPS``) or produces non-finite values or a failed linear
    solve (``FAILED``).
 
@@ -158,11 +162,14 @@ class EarlyExit(NamedTuple):
             many consecutive steps (rule 2).
         min_steps: rule 3 applies only after this many batch steps.
         margin: rule 3 stops starts whose cost exceeds ``(1 + margin) * best_cost``.
+        wait_for_best: rule 3 applies only once the best start has converged (default);
+            ``False`` compares with the best start's current cost at every step.
     """
 
     patience: int = 10
     min_steps: int = 10
     margin: float = 0.1
+    wait_for_best: bool = True
 
 
 DEFAULT_EARLY_EXIT = EarlyExit()
@@ -306,7 +313,7 @@ def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
                 best_cost, best_converged = _best(cost, status, outside_cost, outside_converged)
                 dominated = (
                     (status == _RUNNING)
-                    & best_converged
+                    & (best_converged | (not rule.wait_for_best))
                     & (k + 1 >= rule.min_steps)
                     & (cost > (1 + rule.margin) * best_cost)
                 )
@@ -678,6 +685,9 @@ def multistart_least_squares(
         check_int("early_exit.patience", early_exit.patience, minimum=1)
         check_int("early_exit.min_steps", early_exit.min_steps, minimum=0)
         check_nonnegative("early_exit.margin", early_exit.margin)
+        if not isinstance(early_exit.wait_for_best, bool):
+            raise ValueError(f"early_exit.wait_for_best: expected a bool, "
+                             f"got {early_exit.wait_for_best!r}")
     if (lower is None) != (upper is None):
         raise ValueError("lower, upper: give both bounds or neither (use -inf / inf)")
     if lower is not None:

@@ -15,7 +15,13 @@ from dynamax.hidden_markov_model import hmm_posterior_mode
 from hmmlearn import _hmmc
 
 from jaxpose.core import hmm
-from jaxpose.core.hmm import SparseTransitions, estimate_transitions, max_sum, max_sum_batch
+from jaxpose.core.hmm import (
+    Decoding,
+    SparseTransitions,
+    estimate_transitions,
+    max_sum,
+    max_sum_batch,
+)
 
 RTOL, ATOL = 1e-5, 1e-4
 SCHEDULES = ("sequential", "associative")
@@ -181,6 +187,34 @@ def test_batch_with_lengths_equals_single_calls(schedule):
         np.testing.assert_array_equal(batch.path[n, :length], ref_path)
 
 
+@pytest.mark.parametrize("threads", [2, 3, 5])
+def test_threaded_shards_equal_one_call(threads):
+    """Host-thread shards (padded when N is not a multiple of the shard size) change nothing."""
+    log_pi, log_a, _ = random_hmm(46, 23, 1, impossible=0.4, scale=1.5)
+    rng = np.random.default_rng(47)
+    log_lik = 1.5 * rng.normal(size=(7, 19, 23))
+    lengths = rng.integers(1, 20, size=7)
+    for transitions, prune, schedule in [
+        (log_a, 0.0, "sequential"),
+        (log_a, 0.05, "sequential"),
+        (SparseTransitions.from_dense(log_a), 0.05, "sequential"),
+        (log_a, 0.0, "associative"),
+    ]:
+        args = (*as32(log_pi), transitions, jnp.asarray(log_lik, jnp.float32), lengths)
+        one = max_sum_batch(*args, prune=prune, schedule=schedule, threads=1)
+        sharded = max_sum_batch(*args, prune=prune, schedule=schedule, threads=threads)
+        for field in Decoding._fields:
+            assert getattr(sharded, field).shape == getattr(one, field).shape
+            np.testing.assert_array_equal(getattr(sharded, field), getattr(one, field))
+
+    @jax.jit
+    def traced(log_likelihood):  # tracers: one call, same result
+        return max_sum_batch(*as32(log_pi, log_a), log_likelihood, lengths, threads=threads).path
+
+    np.testing.assert_array_equal(traced(jnp.asarray(log_lik, jnp.float32)),
+                                  max_sum_batch(*as32(log_pi, log_a, log_lik), lengths).path)
+
+
 def test_batch_with_pruning_matches_numpy_beam_reference_dense_and_sparse():
     """Hypothesis sets of a pruned batch (computed after the loop) equal the eq.-6 reference."""
     log_pi, log_a, _ = random_hmm(42, 29, 1, impossible=0.8, scale=1.5)
@@ -212,7 +246,8 @@ def test_batch_minor_decoding_equals_single_calls_and_numpy_beam_reference(num_s
     lengths = rng.integers(1, 22, size=num_seq)
     lengths[:2] = (21, 1)
     for prune in (0.0, 0.05):
-        batch = max_sum_batch(*as32(log_pi, log_a, log_lik), lengths, prune=prune)
+        # one thread: the whole batch in one call (shards would be smaller than N = 32)
+        batch = max_sum_batch(*as32(log_pi, log_a, log_lik), lengths, prune=prune, threads=1)
         for n, length in enumerate(lengths):
             one = max_sum(*as32(log_pi, log_a, log_lik[n]), length=int(length), prune=prune)
             for field in ("path", "log_score", "visited", "visited_fraction"):
@@ -225,7 +260,8 @@ def test_batch_minor_decoding_equals_single_calls_and_numpy_beam_reference(num_s
                 np.testing.assert_allclose(batch.log_score[n], ref_score, rtol=RTOL)
             else:
                 assert batch.log_score[n] == -np.inf
-    single_step = max_sum_batch(*as32(log_pi, log_a, log_lik[:, :1]))  # T = 1: no loop steps
+    # T = 1: no loop steps
+    single_step = max_sum_batch(*as32(log_pi, log_a, log_lik[:, :1]), threads=1)
     for n in range(num_seq):
         ref_path, ref_score, _ = numpy_beam_viterbi(log_pi, log_a, log_lik[n, :1])
         np.testing.assert_allclose(single_step.log_score[n], ref_score, rtol=RTOL)
@@ -412,6 +448,9 @@ def test_bad_inputs_raise_named_value_errors():
         max_sum_batch(log_pi, log_a, jnp.stack([log_lik] * 2), np.array([5, 0]))
     with pytest.raises(ValueError, match="lengths: expected shape"):
         max_sum_batch(log_pi, log_a, jnp.stack([log_lik] * 2), np.array([5, 1, 2]))
+    for threads in (0, 1.5, "2", True):
+        with pytest.raises(ValueError, match="threads: expected"):
+            max_sum_batch(log_pi, log_a, jnp.stack([log_lik] * 2), threads=threads)
     with pytest.raises(ValueError, match="max_in_degree: expected >= 3"):
         SparseTransitions.from_dense(log_a, max_in_degree=2)
 

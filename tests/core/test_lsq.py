@@ -219,6 +219,28 @@ def test_early_exit_keeps_the_best_solution_and_saves_steps():
     assert statuses <= {CONVERGED, DOMINATED}
 
 
+def test_rule3_without_waiting_for_the_best_start():
+    """``wait_for_best=False``: dominated starts stop before the best start has converged, the
+    best solution is unchanged, and each of them is above (1 + margin) x the final best cost
+    (the running best only falls); lanes still change no start's results."""
+    starts = np.linspace(-6, 6, 13)[:, None]
+    rule = EarlyExit(patience=5, min_steps=3, margin=0.1, wait_for_best=False)
+    eager = multistart_least_squares(wiggle, starts, early_exit=rule)
+    waiting = multistart_least_squares(wiggle, starts, early_exit=rule._replace(wait_for_best=True))
+    full = multistart_least_squares(wiggle, starts, early_exit=None)
+    np.testing.assert_allclose(eager.best_value, full.best_value, atol=1e-5)
+    np.testing.assert_allclose(eager.best_cost, full.best_cost, rtol=1e-5)
+    steps, status = np.asarray(eager.num_steps), np.asarray(eager.status)
+    dominated = status == DOMINATED
+    assert dominated.any()
+    assert np.all(np.asarray(eager.cost)[dominated] > 1.1 * float(eager.best_cost))
+    assert steps[dominated].min() < steps[int(eager.best_index)]  # stopped before the best did
+    assert steps.sum() < np.asarray(waiting.num_steps).sum()
+    gathered = multistart_least_squares(wiggle, starts, early_exit=rule, lanes=(8, 4, 2, 1))
+    for field in ("value", "cost", "num_steps", "status", "best_index"):
+        np.testing.assert_array_equal(getattr(gathered, field), getattr(eager, field))
+
+
 @pytest.mark.parametrize("bounded", [False, True])
 @pytest.mark.parametrize("lanes", [1, (8, 4, 2, 1), (12, 3)])
 def test_lanes_give_the_same_per_start_results(lanes, bounded):
@@ -324,6 +346,7 @@ def nan_residual(p, args):
         ({"lower": np.full(3, -9.0), "upper": np.full(3, 9.0), "solver": "dogleg"}, "solver"),
         ({"early_exit": EarlyExit(patience=0)}, "patience"),
         ({"early_exit": EarlyExit(margin=-1.0)}, "margin"),
+        ({"early_exit": EarlyExit(wait_for_best=1)}, "wait_for_best"),
         ({"lanes": 0}, "lanes"),
         ({"lanes": (2, 4)}, "decreasing"),
         ({"residual_fn": "decay"}, "residual_fn"),
