@@ -42,8 +42,12 @@ registered at full resolution with each height layer moved by its own parallax
 the coarse level keeps the canonical templates on the usual grids).
 On the test world's four-level tower 190-330 mm off the optical axis this ranks the true state
 above the top-brick-one-stud-off states in RGB and depth, which the single rigid motion does not
-(``tests/assembly/test_parallax.py``); the wider grids and layered residual make registering
-such a sub-part about 14x slower there (4.3 s vs 0.3 s for five tower hypotheses on one segment).
+(``tests/assembly/test_parallax.py``). The refinement alternates between compositing the
+layers at the current pose into one template and solving eq. 7 with it
+(:data:`PARALLAX_PASSES` passes, :func:`_refine_layered`); the pose it reaches is a minimum of
+the exact layered residual to within 0.3% of its SSE (same test file). On the wider grids,
+registering five tower hypotheses on one segment takes 0.44 s against 0.20 s for eq. 7 alone
+(the exact layered residual in every step took 2.3 s).
 
 **Scores (eq. 2).** With ``sigma^2`` = 1 (RGB) or 100 (depth) (sec. 5.3.1) and ``N`` the
 present pixel-channels of the whole image, a hypothesis whose sub-parts are pasted at their
@@ -60,11 +64,11 @@ segment by the assignment maximising ``sum_c G_c`` (Hungarian algorithm, sec. 5.
 combined RGB-D score is the sum of the two modalities' log-probabilities, each registered
 separately (sec. 5.3.2).
 
-Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``SOLVER_OPTIONS``,
-``COARSE_TO_FINE_OPTIONS``, ``template_size_px``, ``GRID_LADDER``, ``grid_size_px``,
-``render_parts``, ``template_offsets``, ``registration_starts``, ``warp_residuals``,
-``layered_residuals``, ``Registration``, ``register``, ``assign``, ``HypothesisScores``,
-``score_hypotheses``.
+Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``PARALLAX_PASSES``,
+``SOLVER_OPTIONS``, ``COARSE_TO_FINE_OPTIONS``, ``template_size_px``, ``GRID_LADDER``,
+``grid_size_px``, ``render_parts``, ``template_offsets``, ``registration_starts``,
+``warp_residuals``, ``layered_residuals``, ``Registration``, ``register``, ``assign``,
+``HypothesisScores``, ``score_hypotheses``.
 """
 
 from __future__ import annotations
@@ -101,6 +105,7 @@ __all__ = [
     "SIGMA2",
     "NUM_ROTATIONS",
     "REFINE_STARTS",
+    "PARALLAX_PASSES",
     "SOLVER_OPTIONS",
     "COARSE_TO_FINE_OPTIONS",
     "template_size_px",
@@ -124,11 +129,13 @@ NUM_ROTATIONS = 25
 """Rotation starts per segment centroid (sec. 5.3.2)."""
 REFINE_STARTS = 4
 """Starts refined at full resolution after the coarse level (module docstring)."""
+PARALLAX_PASSES = 2
+"""Composite-then-solve passes of the layered refinement (``parallax``, :func:`register`)."""
 SOLVER_OPTIONS: dict[str, Any] = {
     "rtol": 1e-4,
     "atol": 1e-4,
     "max_steps": 300,
-    "early_exit": EarlyExit(patience=10, margin=1.0),
+    "early_exit": EarlyExit(patience=10, min_steps=25, margin=1.0, wait_for_best=False),
     "lanes": (16, 8, 4, 2, 1),
     "lower": -np.inf,
     "upper": np.inf,
@@ -144,8 +151,12 @@ plateau 0.1% above scipy's minimum. Step budget and rule 3: on the benchmark fra
 start of one problem (a wrong hypothesis's template on a segment) creeps along for 80 steps at
 1.5x the best converged cost, then drops below it and converges after about 300 steps (scipy:
 217 evaluations); ``max_steps = 100`` or ``margin = 0.1`` leave that problem 25% above scipy's
-minimum, 300 and 1.0 put every problem within 1e-4 of it. ``lanes`` halves the batch as starts
-finish, so the few long runs cost little (the same results)."""
+minimum, 300 and 1.0 put every problem within 1e-4 of it. Rule 3 compares with the best start's
+current cost from step 25 on (``wait_for_best=False``): the starts more than twice above it
+stop there instead of when the best start converges, 1.2x faster on the benchmark frame with
+the same costs; from step 10 the creeping start above is still more than twice the running
+best and is lost (1.001 above scipy). ``lanes`` halves the batch as starts finish, so the few
+long runs cost little (the same results)."""
 COARSE_TO_FINE_OPTIONS: dict[str, Any] = {
     **SOLVER_OPTIONS,
     "max_steps": 100,
@@ -300,7 +311,7 @@ class Registration(NamedTuple):
             ``sse_zero - sse`` is the gain ``G`` of the module docstring.
         num_steps: ``(T, K, M)`` full-resolution solver steps of each start run there: all
             ``M = R`` starts, or with the coarse level the ``M = min(R, REFINE_STARTS)``
-            refined ones.
+            refined ones (with ``parallax``: summed over the passes).
         coarse_steps: ``(T, K, R)`` coarse-level steps of every start (0 without it).
     """
 
@@ -376,17 +387,17 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
             start = (coarse.value[best] - to_coarse[1]) / to_coarse[0]
             coarse_steps = coarse.num_steps
         t = template_of[p]
-        if parallax is None:
-            residuals, args = warp_residuals, (image, present, templates[t], offsets)
-        else:
-            layers, factors, origin = (a[t] for a in parallax)
-            residuals = layered_residuals
-            args = (image, present, layers, factors, origin, principal, offsets)
         options = COARSE_TO_FINE_OPTIONS if coarse_to_fine else SOLVER_OPTIONS
-        res = multistart_least_squares(residuals, start, args, **options)
-        values, weight = _sample(res.best_value, image, present, offsets)
+        if parallax is None:
+            args = (image, present, templates[t], offsets)
+            res = multistart_least_squares(warp_residuals, start, args, **options)
+            pose, sse, steps = res.best_value, 2 * res.best_cost, res.num_steps
+        else:
+            layer_args = (*(a[t] for a in parallax), principal, offsets)
+            pose, sse, steps = _refine_layered(image, present, layer_args, start, options)
+        values, weight = _sample(pose, image, present, offsets)
         sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
-        new = (res.best_value, 2 * res.best_cost, sse_zero, res.num_steps, coarse_steps)
+        new = (pose, sse, sse_zero, steps, coarse_steps)
         return tuple(o.at[p].set(v) for o, v in zip(out, new, strict=True))
 
     size = template_of.shape[0]
@@ -399,6 +410,39 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
         jnp.zeros((size, num_rotations), jnp.int32),
     )
     return jax.lax.fori_loop(0, count, body, out)
+
+
+def _refine_layered(image, present, layer_args, starts, options):
+    """Refine ``starts`` (M, 3) with the layered model (``layer_args = (layers, factors,
+    origin, principal, offsets)``); returns the best pose, its layered SSE and the (M,) steps.
+
+    Each start alternates :data:`PARALLAX_PASSES` times between compositing the layers at its
+    current pose into one template (:func:`~jaxpose.assembly.parallax.parallax_model`, held
+    fixed) and solving eq. 7 with that template (:func:`warp_residuals`). Within a pass the
+    layer shifts ``k_l R^T (tau - c - R o)`` stay those of the pass's first pose; they change
+    by ``k_l`` (about 0.1-0.3) times the pose change, so the second pass, starting next to the
+    minimum, leaves a sub-pixel error while each step costs one image sample instead of one
+    per layer as :func:`layered_residuals` does. The starts are ranked by the exact layered
+    SSE at their final poses.
+    """
+    *_, offsets = layer_args
+
+    def one_pass(_, carry):
+        pose, steps = carry
+        template = jax.lax.stop_gradient(parallax_model(pose, *layer_args))
+        args = (image, present, template, offsets)
+        res = multistart_least_squares(warp_residuals, pose[None], args, **options)
+        return res.best_value, steps + res.num_steps[0]
+
+    def refine(start):  # a loop, not unrolled: one copy of the solver in the compiled program
+        return jax.lax.fori_loop(0, PARALLAX_PASSES, one_pass, (start, jnp.zeros((), jnp.int32)))
+
+    poses, steps = jax.vmap(refine)(starts)
+    sse = jax.vmap(lambda q: jnp.sum(layered_residuals(q, (image, present, *layer_args)) ** 2))(
+        poses
+    )
+    best = jnp.argmin(sse)
+    return poses[best], sse[best], steps
 
 
 def _register_all(image, present, templates, offsets, starts, coarse_to_fine, parallax,

@@ -10,6 +10,7 @@ from jaxpose.assembly import parallax as px
 from jaxpose.assembly import registration as reg
 from jaxpose.assembly.blocks import LIBRARY, block_index
 from jaxpose.assembly.state import AssemblyState, BlockPlacement, layout
+from jaxpose.core.lsq import multistart_least_squares
 from jaxpose.render import boxes_from_layout, footprint_centroid_px
 from jaxpose.synth import blocks as world
 from jaxpose.synth.block_video_io import RIG_INTRINSICS
@@ -129,6 +130,31 @@ def test_parallax_keeps_a_tall_tower_off_axis_from_losing_to_a_shifted_top():
             hypotheses, centroids, missing, modality=modality, principal_point=PRINCIPAL, **common
         )
         assert np.all(ours.log_lik[1:] < ours.log_lik[0]), modality
+
+
+@pytest.mark.parametrize("modality", ["rgb", "depth"])
+def test_composite_passes_reach_the_layered_models_minimum(modality):
+    """register(parallax=...) solves eq. 7 with the layers composited at the pass's first pose
+    (reg.PARALLAX_PASSES passes): its pose is a minimum of the exact layered residual, which
+    a Levenberg-Marquardt run on that residual from there barely improves or moves."""
+    boxes = boxes_of(cross_stack())[0]
+    rgb, height, missing, centroids = _frame(cross_stack(), world.TablePose(150.0, -120.0, 2.0))
+    image = rgb if modality == "rgb" else height
+    size = reg.grid_size_px(boxes, reg._reach_px(boxes, centroids, PRINCIPAL))
+    layers = px.render_layers([boxes], size, modality)
+    templates = reg.render_parts([boxes], reg.grid_size_px(boxes), modality)
+    result = reg.register(image, missing, templates, centroids, num_rotations=8,
+                          parallax=layers, principal_point=PRINCIPAL)  # fmt: skip
+    pose, sse = np.asarray(result.pose[0, 0]), float(result.sse[0, 0])
+    image3 = jnp.asarray(image if image.ndim == 3 else image[..., None])
+    args = (image3, jnp.asarray(~missing, jnp.float32), *(a[0] for a in layers),
+            jnp.asarray(PRINCIPAL, jnp.float32), reg.template_offsets(size))  # fmt: skip
+    exact = multistart_least_squares(reg.layered_residuals, pose[None], args,
+                                     **reg.COARSE_TO_FINE_OPTIONS)  # fmt: skip
+    assert sse == pytest.approx(float(jnp.sum(reg.layered_residuals(pose, args) ** 2)), rel=1e-5)
+    assert 2 * float(exact.best_cost) > 0.995 * sse
+    moved = np.asarray(exact.best_value) - pose
+    assert abs(moved[0]) < 0.01 and np.linalg.norm(moved[1:]) < 0.3, moved
 
 
 def test_bad_parallax_input():
