@@ -118,6 +118,8 @@ def run(
     for kind in kinds:
         if kind not in ("controlled", "child"):
             raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
+    if not isinstance(parallax, bool):  # before any video set is written
+        raise ValueError(f"parallax: expected a bool, got {parallax!r}")
     size = QUICK if quick else FULL
     start = time.perf_counter()
     # registration compiles once per (grid size, template and segment capacity, channels):
@@ -128,8 +130,6 @@ def run(
     child = open_set(video_set("child", size["child"], CHILD_SEED, quick=quick))
     plans = [video_plan(i, CHILD_SEED) for i in range(size["child"], size["child_sequences"])]
     scripts = [state_sequence(target, "child", seed) for target, seed in plans]
-    if not isinstance(parallax, bool):
-        raise ValueError(f"parallax: expected a bool, got {parallax!r}")
     settings = ParserSettings(num_rotations=size["num_rotations"], parallax=parallax)
     key = jax.random.key(0)
     full = AssemblyModel.train(child, key, settings=settings, sequences=scripts)

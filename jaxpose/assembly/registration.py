@@ -362,9 +362,9 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
     measured 2.4x faster per frame on CPU; each problem's R starts stay vmapped (with
     ``coarse_to_fine``, first on the coarse level, then the best :data:`REFINE_STARTS` at full
     resolution; module docstring). With ``parallax`` (layers of the templates, on a grid of
-    their own, whose ``offsets`` are given) the full-resolution residual is
-    :func:`layered_residuals` about the principal point
-    ``principal``; the coarse level keeps the canonical templates on their grid.
+    their own, whose ``offsets`` are given) the full-resolution refinement is
+    :func:`_refine_layered` about the principal point ``principal``; the coarse level keeps
+    the canonical templates on their grid.
     """
     num_rotations = starts.shape[1]
     keep = min(REFINE_STARTS, num_rotations) if coarse_to_fine else num_rotations

@@ -599,9 +599,10 @@ def max_sum_batch(
             function (``jaxpose._threads.map_shards``); each sequence is decoded exactly as in
             one call, so the result is the same. ``threads=1``, or inputs traced inside a
             user's ``jax.jit`` / ``jax.vmap``, gives one compiled call. Measured on a 2-core
-            CPU (T = 1000, N = 32): 2.2x faster for S = 46 and 1.8x for S = 311 than one call;
-            2 shards per thread beat 1 because shards of 8 sequences run as small kernels
-            that XLA does not split again across its own threads.
+            CPU (T = 1000, N = 32, ``benchmarks/core/viterbi.py``): 1.6x faster for S = 46 and
+            1.5x for S = 311 than one call; 2 shards per thread beat 1 (8.3 vs 12.1 ms at
+            S = 46) because shards of 8 sequences run as small kernels that XLA does not split
+            again across its own threads.
 
     Returns:
         A :class:`Decoding` whose fields carry a leading axis N.
@@ -615,9 +616,8 @@ def max_sum_batch(
     lengths = _check_lengths("lengths", lengths, ("N",), dims)
     threads = available_cores() if threads is None else check_int("threads", threads, minimum=1)
     inputs = (log_initial, *jax.tree.leaves(transitions), log_likelihood, lengths, log_g)
-    shards = 1 if threads == 1 else min(dims["N"], _SHARDS_PER_THREAD * threads)
-    if not all(is_concrete(x) for x in inputs):
-        shards = 1  # traced inside a user's jit / vmap: one call
+    concrete = all(is_concrete(x) for x in inputs)  # traced inside a user's jit / vmap: one call
+    shards = min(dims["N"], _SHARDS_PER_THREAD * threads) if concrete and threads > 1 else 1
 
     def decode(likelihood_shard, length_shard):
         return _decode_batch(
