@@ -8,14 +8,18 @@ the GIL while it executes), so a batch whose rows are independent can be split a
 leading axis into shards, each run by the same compiled function, and the results joined
 again. Every row is computed exactly as in the unsplit call, so the results are equal.
 
-Used by :func:`jaxpose.core.hmm.max_sum_batch`. Only concrete arrays are split: inside a user's
-``jax.jit`` or ``jax.vmap`` the inputs are tracers and the caller runs one call instead.
+Used by :func:`jaxpose.core.hmm.max_sum_batch` (equal shards of a batch, :func:`map_shards`)
+and :func:`jaxpose.assembly.registration.register` (one call per registration problem, taken
+by whichever thread is free, :func:`map_calls`). Only concrete arrays are split: inside a user's
+``jax.jit`` or ``jax.vmap`` the inputs are tracers and the caller runs one call instead. A call
+made from one of the pool's own threads runs its items inline, so nesting cannot deadlock.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any
@@ -23,9 +27,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-__all__ = ["available_cores", "map_shards"]
+__all__ = ["available_cores", "map_calls", "map_shards"]
 
 _pool: ThreadPoolExecutor | None = None
+_THREAD_PREFIX = "jaxpose-shard"
 
 
 def available_cores() -> int:
@@ -38,7 +43,7 @@ def available_cores() -> int:
 def _executor() -> ThreadPoolExecutor:
     global _pool
     if _pool is None:
-        _pool = ThreadPoolExecutor(available_cores(), thread_name_prefix="jaxpose-shard")
+        _pool = ThreadPoolExecutor(available_cores(), thread_name_prefix=_THREAD_PREFIX)
     return _pool
 
 
@@ -80,9 +85,37 @@ def map_shards(fn: Callable[..., Any], batched: tuple[jax.Array, ...], num_shard
     count = -(-rows // size)
     # the slices are made before any shard starts, so no worker waits on another's input
     shards = jax.block_until_ready([_split_rows(x, size=size, count=count) for x in batched])
-    shards = zip(*shards, strict=True)
-    futures = [
-        _executor().submit(lambda shard=shard: jax.block_until_ready(fn(*shard)))
-        for shard in shards
-    ]
-    return _join_rows([future.result() for future in futures], rows=rows)
+    outputs = map_calls(lambda shard: fn(*shard), list(zip(*shards, strict=True)), count)
+    return _join_rows(outputs, rows=rows)
+
+
+def map_calls(fn: Callable[[Any], Any], items: Sequence[Any], threads: int) -> list[Any]:
+    """``[fn(item) for item in items]`` computed on up to ``threads`` threads of the pool.
+
+    Each thread takes the next item as soon as its previous call is done, so items of unequal
+    cost balance themselves. Runs inline (in order, on the calling thread) when ``threads``
+    or ``len(items)`` is 1 or when called from a pool thread (a nested call).
+
+    Args:
+        fn: a function of one item returning a pytree of arrays (waited for on the thread).
+        items: the inputs, in the order of the returned list.
+        threads: the most threads to use, >= 1 (capped at :func:`available_cores`).
+    """
+    workers = min(threads, len(items), available_cores())
+    if workers <= 1 or threading.current_thread().name.startswith(_THREAD_PREFIX):
+        return [fn(item) for item in items]
+    results: list[Any] = [None] * len(items)
+    remaining = iter(range(len(items)))
+    lock = threading.Lock()
+
+    def work() -> None:
+        while True:
+            with lock:
+                index = next(remaining, None)
+            if index is None:
+                return
+            results[index] = jax.block_until_ready(fn(items[index]))
+
+    for future in [_executor().submit(work) for _ in range(workers)]:
+        future.result()
+    return results

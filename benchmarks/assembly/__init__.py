@@ -1,7 +1,7 @@
 """Suite ``assembly``: paper 003's assembly parser (issue 5).
 
 Parts, each a module with ``run(quick: bool)``:
-    registration  one frame's hypotheses registered by jaxpose (one compiled call) vs scipy
+    registration  one frame's hypotheses registered by jaxpose (one compiled program) vs scipy
                   least_squares(method="trf") over the same residual and the same 25 starts;
                   reported under ``registration``
     parsing       Tables 1-2 (``controlled``, ``child``: rgb / depth / combined block, edge and

@@ -16,8 +16,6 @@ import hashlib
 import pickle
 from pathlib import Path
 
-import jax
-
 from benchmarks.assembly._videos import cache_root
 from jaxpose._io import atomic_write
 from jaxpose.methods.assembly_parser import AssemblyModel, VideoScores, score_modalities
@@ -56,12 +54,6 @@ def cached_keyframe_scores(model: AssemblyModel, folder) -> dict[str, VideoScore
             return pickle.load(f)
     scores = score_modalities(model, folder, frames="keyframes")
     atomic_write(path, lambda f: pickle.dump(scores, f))
-    # Every compiled program stays loaded, about 2,000 memory maps for one frame's registration
-    # (XLA:CPU loads each fused kernel as its own code object); with the shape buckets of
-    # many videos (more with parallax) a run passed the kernel's 65,530 maps per process and
-    # LLVM failed with "Cannot allocate memory". Dropping them after each video bounds that;
-    # the persistent compilation cache turns the recompiles into loads.
-    jax.clear_caches()
     return scores
 
 

@@ -11,9 +11,11 @@ Hypotheses: the true pair of sub-parts and variants (colours swapped, a brick mo
 templates are registered from both centroids with 25 rotations each.
 
 * jaxpose: :func:`jaxpose.assembly.registration.register`, every (template, segment) problem of
-  the frame in one compiled call; top-level fields with every start at full resolution (the
-  search of sec. 5.3.2, the same problems as scipy's), ``coarse_to_fine`` with the default
-  coarse level first.
+  the frame with one compiled program, on its default ``threads`` (every core of the process,
+  ``jaxpose_threads``: one call per problem, taken by whichever host thread is free);
+  top-level fields with every start at full resolution (the search of sec. 5.3.2, the same
+  problems as scipy's), ``coarse_to_fine`` with the default coarse level first. The full
+  search is also timed as one call on one thread (``threads=1``, ``jaxpose_one_call_s``).
 * scipy: ``least_squares(method="trf")`` looping over every problem and start on the same
   residual in numpy (``scipy.ndimage.map_coordinates(order=1, mode="nearest")`` for the image
   and the present-pixel mask), scipy's default 2-point Jacobian and tolerances.
@@ -33,6 +35,7 @@ from scipy.optimize import least_squares
 from tqdm import tqdm
 
 from benchmarks._timing import best_time, ratio
+from jaxpose._threads import available_cores
 from jaxpose.assembly.registration import register as jaxpose_register
 from jaxpose.assembly.registration import (
     registration_starts,
@@ -103,11 +106,13 @@ def _numpy_costs(poses, rgb, present, flat, offsets) -> np.ndarray:
                       for pose in poses[t]] for t in range(len(flat))])  # fmt: skip
 
 
-def _time_ours(rgb, missing, templates, centroids, coarse_to_fine: bool, repeats: int):
+def _time_ours(rgb, missing, templates, centroids, coarse_to_fine: bool, repeats: int,
+               threads: int | None = None):  # fmt: skip
     """(first call s, best of ``repeats`` s, Registration) of one jaxpose strategy."""
 
     def ours():
-        return jaxpose_register(rgb, missing, templates, centroids, coarse_to_fine=coarse_to_fine)
+        return jaxpose_register(rgb, missing, templates, centroids,
+                                coarse_to_fine=coarse_to_fine, threads=threads)  # fmt: skip
 
     t0 = time.perf_counter()
     result = jax.block_until_ready(ours())
@@ -139,12 +144,17 @@ def run(quick: bool = False) -> dict:
     size = template_size_px(parts)
     templates = render_parts(parts, size, "rgb")
     repeats = 1 if quick else 3
-    bar = tqdm(total=3, desc="assembly/registration", leave=False)
+    bar = tqdm(total=4, desc="assembly/registration", leave=False)
     runs = {}
     for coarse_to_fine in (False, True):
         runs[coarse_to_fine] = _time_ours(rgb, missing, templates, centroids, coarse_to_fine,
                                           repeats)  # fmt: skip
         bar.update()
+    _, one_call_s, one_call = _time_ours(rgb, missing, templates, centroids, False, repeats,
+                                         threads=1)  # fmt: skip
+    if any(not np.array_equal(a, b) for a, b in zip(one_call, runs[False][2], strict=True)):
+        raise AssertionError("register: threads=1 and the default threads disagree")
+    bar.update()
 
     present = (~missing).astype(np.float64)
     offsets = np.asarray(template_offsets(size), np.float64)
@@ -177,6 +187,9 @@ def run(quick: bool = False) -> dict:
     coarse = fields(*runs[True])
     coarse["coarse_steps_max"] = int(np.max(runs[True][2].coarse_steps))
     return {
+        "jaxpose_threads": available_cores(),
+        "jaxpose_one_call_s": one_call_s,
+        "one_call_speedup_vs_scipy": ratio(scipy_s, one_call_s),
         "num_problems": int(len(parts) * len(centroids)),
         "num_starts": int(starts.shape[1]),
         "template_px": size,

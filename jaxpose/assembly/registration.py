@@ -82,7 +82,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from jaxpose._checks import check_array, check_choice, check_int, host_values
+from jaxpose._checks import check_array, check_choice, check_int, host_values, is_concrete
+from jaxpose._programs import drop_programs_near_map_limit
+from jaxpose._threads import available_cores, map_calls
 from jaxpose.assembly.parallax import (
     ParallaxLayers,
     check_layers,
@@ -446,10 +448,13 @@ def _refine_layered(image, present, layer_args, starts, options):
 
 
 def _register_all(image, present, templates, offsets, starts, coarse_to_fine, parallax,
-                  principal) -> Registration:  # fmt: skip
-    """Every template (T) x segment (K) problem, R starts each, in one compiled call whose
-    array shapes (templates, segments, parallax layers) are padded to powers of two
-    (:func:`_capacity`)."""
+                  principal, threads) -> Registration:  # fmt: skip
+    """Every template (T) x segment (K) problem, R starts each, with array shapes (templates,
+    segments, parallax layers) padded to powers of two (:func:`_capacity`), so one program
+    serves frames of similar counts. With ``threads > 1`` and concrete inputs each problem is
+    its own call of that program (``count = 1``) and the calls run on host threads, each thread
+    taking the next problem when its last one is done (``jaxpose._threads.map_calls``): every
+    problem is solved exactly as in the single call, which runs them one after the other."""
     num_t, num_k = templates.shape[0], starts.shape[0]
     cap_t, cap_k = _capacity(num_t), _capacity(num_k)
     templates = jnp.pad(templates, ((0, cap_t - num_t), (0, 0), (0, 0)))
@@ -463,14 +468,25 @@ def _register_all(image, present, templates, offsets, starts, coarse_to_fine, pa
         )
     starts = jnp.pad(starts, ((0, cap_k - num_k), (0, 0), (0, 0)))
     template_of, start_of = np.divmod(np.arange(cap_t * cap_k), num_k)
-    out = _register_pairs(image, present, templates, offsets, starts,
-                          np.minimum(template_of, cap_t - 1).astype(np.int32),
-                          start_of.astype(np.int32), num_t * num_k, coarse_to_fine, parallax,
-                          principal)  # fmt: skip
+    template_of = np.minimum(template_of, cap_t - 1).astype(np.int32)
+    start_of = start_of.astype(np.int32)
     count = num_t * num_k
+
+    def solve(first: int, num: int) -> tuple[Array, ...]:
+        """Problems ``first, ..., first + num - 1`` (rows ``0 .. num - 1`` of the output)."""
+        return _register_pairs(image, present, templates, offsets, starts,
+                               np.roll(template_of, -first), np.roll(start_of, -first), num,
+                               coarse_to_fine, parallax, principal)  # fmt: skip
+
+    inputs = (image, present, templates, starts, *jax.tree.leaves(parallax), principal)
+    if threads > 1 and count > 1 and all(is_concrete(x) for x in inputs):
+        rows = map_calls(lambda p: solve(p, 1), range(count), threads)
+        out = [np.stack([np.asarray(r[i][0]) for r in rows]) for i in range(len(rows[0]))]
+    else:
+        out = [field[:count] for field in solve(0, count)]
     shapes = ((num_t, num_k, 3), (num_t, num_k), (num_t, num_k), (num_t, num_k, -1),
               (num_t, num_k, -1))  # fmt: skip
-    return Registration(*(f[:count].reshape(shape) for f, shape in zip(out, shapes, strict=True)))
+    return Registration(*(jnp.asarray(f).reshape(s) for f, s in zip(out, shapes, strict=True)))
 
 
 def _check_image(image: Any, missing: Any) -> tuple[Array, Array]:
@@ -494,6 +510,7 @@ def register(
     coarse_to_fine: bool = True,
     parallax: ParallaxLayers | None = None,
     principal_point: Any = None,
+    threads: int | None = None,
 ) -> Registration:
     """Register every template from every segment centroid (eq. 7, sec. 5.3.2), one call.
 
@@ -513,17 +530,25 @@ def register(
             on that grid, and ``templates`` serve the coarse level only; ``None``: eq. 7's
             single rigid motion.
         principal_point: ``(2,)`` ``(x, y)`` px, required with ``parallax``.
+        threads: host threads to solve the (template, segment) problems on (default: every
+            core this process may use). With ``threads > 1`` and concrete inputs each problem
+            is one call of the compiled program, taken by whichever thread is free; the
+            problems are solved exactly as in one call, so the result is the same.
+            ``threads=1``, or inputs traced inside a user's jit or vmap, run them all in one
+            call, one after the other. Measured on the registration benchmark's frame (12
+            problems, 25 starts at full resolution, 2 cores): 1.4x faster than one call.
 
     Returns:
-        A :class:`Registration`. One compiled call; template and segment counts are padded
+        A :class:`Registration`. One compiled program; template and segment counts are padded
         to powers of two, so a frame with the same ``(H, W, C, S, R)`` and counts in the same
         power-of-two ranges does not trace again.
 
     Raises:
         ValueError: naming the argument, on wrong shapes, NaN/inf, a non-bool ``missing``,
             non-square or channel-mismatched templates, an odd template side with
-            ``coarse_to_fine``, ``num_rotations < 1``, or ``parallax`` / ``principal_point``
-            missing one another or not matching the templates.
+            ``coarse_to_fine``, ``num_rotations < 1``, ``parallax`` / ``principal_point``
+            missing one another or not matching the templates, or ``threads`` not a positive
+            integer.
     """
     image, present = _check_image(image, missing)
     dims = {"C": image.shape[2]}
@@ -542,11 +567,12 @@ def register(
         principal_point = check_array("principal_point", principal_point, (2,)).astype(
             image.dtype
         )
+    threads = available_cores() if threads is None else check_int("threads", threads, minimum=1)
     starts = registration_starts(centroids, num_rotations)
     offsets = template_offsets(dims["S"] if parallax is None else parallax.layers.shape[2])
     flat = templates.reshape(templates.shape[0], -1, dims["C"])
     return _register_all(image, present, flat, offsets, starts, coarse_to_fine, parallax,
-                         principal_point)  # fmt: skip
+                         principal_point, threads)  # fmt: skip
 
 
 def assign(cost: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -657,6 +683,7 @@ def _register_distinct(image, missing, parts, centroids, modality, options, prin
         if wide:
             camera = {"parallax": render_layers(chosen, wide, modality),
                       "principal_point": principal}  # fmt: skip
+        drop_programs_near_map_limit()  # long runs over many shape buckets (jaxpose._programs)
         reg = register(image, missing, templates, centroids, **options, **camera)
         gain[members] = np.asarray(reg.sse_zero - reg.sse, np.float64)
         pose[members] = np.asarray(reg.pose)

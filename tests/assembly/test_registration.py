@@ -125,6 +125,24 @@ def test_best_cost_is_no_worse_than_scipy_trf_from_the_same_starts(templates):
     assert ours_cost <= scipy_best * 1.001
 
 
+@pytest.mark.parametrize("coarse_to_fine", [True, False])
+def test_problems_on_threads_equal_one_call(templates, coarse_to_fine):
+    """Two templates x two segments: one problem per call on 2 or 3 threads gives, field by
+    field and bit for bit, the single call that solves them one after the other."""
+    _, t = templates
+    rgb, _, missing, centroid = _frame()
+    both = np.concatenate([np.asarray(t), reg.render_parts([boxes_from_layout(OTHER)],
+                                                           t.shape[1], "rgb")])  # fmt: skip
+    centroids = np.concatenate([centroid, centroid + [[9.0, -4.0]]])
+    kwargs = dict(num_rotations=6, coarse_to_fine=coarse_to_fine)
+    one = reg.register(rgb, missing, both, centroids, threads=1, **kwargs)
+    for threads in (2, 3):
+        split = reg.register(rgb, missing, both, centroids, threads=threads, **kwargs)
+        for name, a, b in zip(one._fields, one, split, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=name)
+    assert one.pose.shape == (2, 2, 3)
+
+
 @pytest.mark.parametrize("shape", [(4, 4), (3, 6), (6, 3), (1, 5), (7, 7)])
 def test_assignment_equals_scipy(shape):
     rng = np.random.default_rng(sum(shape))
@@ -234,6 +252,9 @@ def test_bad_input_is_rejected(templates):
         reg.register(rgb, missing, t[:, 1:, 1:], centroid)
     with pytest.raises(ValueError, match="coarse_to_fine"):
         reg.register(rgb, missing, t, centroid, coarse_to_fine="yes")
+    for threads in (0, 1.5, "2"):
+        with pytest.raises(ValueError, match="threads: expected"):
+            reg.register(rgb, missing, t, centroid, threads=threads)
     with pytest.raises(ValueError, match="depth"):
         reg.score_hypotheses(
             [[boxes_from_layout(PART)]], centroid, missing, rgb=rgb, modality="combined"
