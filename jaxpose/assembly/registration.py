@@ -17,9 +17,11 @@ table in mm (0 on the background).
 
 **Starts and batching (sec. 5.3.2).** Every template is registered from every segment
 centroid with 25 rotations uniformly spaced on the circle; every (template, segment) pair is an
-independent 25-start problem, solved in one compiled call per template grid size: a loop over
-the pairs of :func:`jaxpose.core.lsq.multistart_least_squares` (Levenberg-Marquardt on
-optimistix; the paper used scipy's TRF) with the starts of each pair vmapped. Sub-parts repeat
+independent 25-start problem, solved by one compiled program per template grid size: a loop
+over the pairs of :func:`jaxpose.core.lsq.multistart_least_squares` (Levenberg-Marquardt on
+optimistix; the paper used scipy's TRF) with the starts of each pair vmapped. On a multi-core
+CPU the program runs once per pair, the pairs spread over host threads (:func:`register`'s
+``threads``), since one call's loop runs on one core at a time. Sub-parts repeat
 across a frame's hypotheses, so the scorer registers each distinct one once, on a grid sized
 for it alone (:func:`grid_size_px`, from the fixed :data:`GRID_LADDER`: shapes recur from frame
 to frame), and the distinct sub-parts of one grid size together.
@@ -512,7 +514,7 @@ def register(
     principal_point: Any = None,
     threads: int | None = None,
 ) -> Registration:
-    """Register every template from every segment centroid (eq. 7, sec. 5.3.2), one call.
+    """Register every template from every segment centroid (eq. 7, sec. 5.3.2), one program.
 
     Args:
         image: ``(H, W, C)`` (or ``(H, W)``) pre-processed image: RGB in [0, 1] or depth as
