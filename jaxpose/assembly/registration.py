@@ -538,7 +538,8 @@ def register(
             problems are solved exactly as in one call, so the result is the same.
             ``threads=1``, or inputs traced inside a user's jit or vmap, run them all in one
             call, one after the other. Measured on the registration benchmark's frame (12
-            problems, 25 starts at full resolution, 2 cores): 1.4x faster than one call.
+            problems, 25 starts, 2 cores, 2026-12-21): every start at full resolution 3.3-3.7 s
+            against 3.95-4.35 s in one call (1.1-1.3x), coarse to fine 0.37 s against 0.57 s.
 
     Returns:
         A :class:`Registration`. One compiled program; template and segment counts are padded
