@@ -449,43 +449,58 @@ def _refine_layered(image, present, layer_args, starts, options):
     return poses[best], sse[best], steps
 
 
-def _register_all(image, present, templates, offsets, starts, coarse_to_fine, parallax,
-                  principal, threads) -> Registration:  # fmt: skip
-    """Every template (T) x segment (K) problem, R starts each, with array shapes (templates,
-    segments, parallax layers) padded to powers of two (:func:`_capacity`), so one program
-    serves frames of similar counts. With ``threads > 1`` and concrete inputs each problem is
-    its own call of that program (``count = 1``) and the calls run on host threads, each thread
-    taking the next problem when its last one is done (``jaxpose._threads.map_calls``): every
-    problem is solved exactly as in the single call, which runs them one after the other."""
-    num_t, num_k = templates.shape[0], starts.shape[0]
-    cap_t, cap_k = _capacity(num_t), _capacity(num_k)
-    templates = jnp.pad(templates, ((0, cap_t - num_t), (0, 0), (0, 0)))
+def _pad_problems(templates, starts, parallax, num_t: int, num_k: int):
+    """``templates``, ``starts`` and ``parallax`` padded to ``num_t`` templates, ``num_k``
+    segments and a power-of-two layer count (:func:`_capacity`)."""
+    templates = jnp.pad(templates, ((0, num_t - templates.shape[0]), (0, 0), (0, 0)))
     if parallax is not None:
-        num_l = parallax.layers.shape[1]
-        extra = ((0, cap_t - num_t), (0, _capacity(num_l) - num_l))
+        extra_t = num_t - parallax.layers.shape[0]
+        extra = ((0, extra_t), (0, _capacity(parallax.layers.shape[1]) - parallax.layers.shape[1]))
         parallax = ParallaxLayers(
             jnp.pad(parallax.layers, extra + ((0, 0),) * 3),
             jnp.pad(parallax.factors, extra),
-            jnp.pad(parallax.origin, ((0, cap_t - num_t), (0, 0))),
+            jnp.pad(parallax.origin, ((0, extra_t), (0, 0))),
         )
-    starts = jnp.pad(starts, ((0, cap_k - num_k), (0, 0), (0, 0)))
-    template_of, start_of = np.divmod(np.arange(cap_t * cap_k), num_k)
-    template_of = np.minimum(template_of, cap_t - 1).astype(np.int32)
-    start_of = start_of.astype(np.int32)
-    count = num_t * num_k
+    starts = jnp.pad(starts, ((0, num_k - starts.shape[0]), (0, 0), (0, 0)))
+    return templates, starts, parallax
 
-    def solve(first: int, num: int) -> tuple[Array, ...]:
-        """Problems ``first, ..., first + num - 1`` (rows ``0 .. num - 1`` of the output)."""
-        return _register_pairs(image, present, templates, offsets, starts,
-                               np.roll(template_of, -first), np.roll(start_of, -first), num,
-                               coarse_to_fine, parallax, principal)  # fmt: skip
+
+def _register_all(image, present, templates, offsets, starts, coarse_to_fine, parallax,
+                  principal, threads) -> Registration:  # fmt: skip
+    """Every template (T) x segment (K) problem, R starts each.
+
+    One call solves them one after the other, with the template and segment counts padded to
+    powers of two (:func:`_capacity`), so frames of similar counts share the program. With
+    ``threads > 1`` and concrete inputs each problem is a call of its own on the one template
+    and the one segment it needs (``T = K = 1``: one program for every count, fewer programs
+    to compile and keep loaded), and the calls run on host threads, each thread taking the next
+    problem when its last one is done (``jaxpose._threads.map_calls``)."""
+    num_t, num_k = templates.shape[0], starts.shape[0]
+    count = num_t * num_k
+    first = np.zeros(1, np.int32)
+
+    def solve_one(p: int) -> tuple[Array, ...]:
+        t, k = divmod(p, num_k)
+        cut = jax.tree.map(lambda a: a[t : t + 1], parallax)
+        return _register_pairs(image, present, templates[t : t + 1], offsets, starts[k : k + 1],
+                               first, first, 1, coarse_to_fine, cut, principal)  # fmt: skip
 
     inputs = (image, present, templates, starts, *jax.tree.leaves(parallax), principal)
     if threads > 1 and count > 1 and all(is_concrete(x) for x in inputs):
-        rows = map_calls(lambda p: solve(p, 1), range(count), threads)
-        out = [np.stack([np.asarray(r[i][0]) for r in rows]) for i in range(len(rows[0]))]
+        # pad the layers once; each call then takes host slices of its template and segment
+        padded = _pad_problems(templates, starts, parallax, num_t, num_k)
+        templates, starts, parallax = jax.tree.map(np.asarray, padded)
+        rows = map_calls(solve_one, range(count), threads)
+        out = [np.concatenate([np.asarray(r[i]) for r in rows]) for i in range(len(rows[0]))]
     else:
-        out = [field[:count] for field in solve(0, count)]
+        cap_t, cap_k = _capacity(num_t), _capacity(num_k)
+        padded = _pad_problems(templates, starts, parallax, cap_t, cap_k)
+        template_of, start_of = np.divmod(np.arange(cap_t * cap_k), num_k)
+        out = _register_pairs(image, present, padded[0], offsets, padded[1],
+                              np.minimum(template_of, cap_t - 1).astype(np.int32),
+                              start_of.astype(np.int32), count, coarse_to_fine, padded[2],
+                              principal)  # fmt: skip
+        out = [field[:count] for field in out]
     shapes = ((num_t, num_k, 3), (num_t, num_k), (num_t, num_k), (num_t, num_k, -1),
               (num_t, num_k, -1))  # fmt: skip
     return Registration(*(jnp.asarray(f).reshape(s) for f, s in zip(out, shapes, strict=True)))
