@@ -477,19 +477,20 @@ def _register_all(image, present, templates, offsets, starts, coarse_to_fine, pa
     problem when its last one is done (``jaxpose._threads.map_calls``)."""
     num_t, num_k = templates.shape[0], starts.shape[0]
     count = num_t * num_k
-    first = np.zeros(1, np.int32)
-
-    def solve_one(p: int) -> tuple[Array, ...]:
-        t, k = divmod(p, num_k)
-        cut = jax.tree.map(lambda a: a[t : t + 1], parallax)
-        return _register_pairs(image, present, templates[t : t + 1], offsets, starts[k : k + 1],
-                               first, first, 1, coarse_to_fine, cut, principal)  # fmt: skip
-
     inputs = (image, present, templates, starts, *jax.tree.leaves(parallax), principal)
     if threads > 1 and count > 1 and all(is_concrete(x) for x in inputs):
         # pad the layers once; each call then takes host slices of its template and segment
-        padded = _pad_problems(templates, starts, parallax, num_t, num_k)
-        templates, starts, parallax = jax.tree.map(np.asarray, padded)
+        padded = jax.tree.map(np.asarray, _pad_problems(templates, starts, parallax, num_t, num_k))
+        host_templates, host_starts, host_parallax = padded
+        first = np.zeros(1, np.int32)
+
+        def solve_one(p: int) -> tuple[Array, ...]:
+            t, k = divmod(p, num_k)
+            cut = jax.tree.map(lambda a: a[t : t + 1], host_parallax)
+            return _register_pairs(image, present, host_templates[t : t + 1], offsets,
+                                   host_starts[k : k + 1], first, first, 1, coarse_to_fine, cut,
+                                   principal)  # fmt: skip
+
         rows = map_calls(solve_one, range(count), threads)
         out = [np.concatenate([np.asarray(r[i]) for r in rows]) for i in range(len(rows[0]))]
     else:
@@ -553,8 +554,9 @@ def register(
             problems are solved exactly as in one call, so the result is the same.
             ``threads=1``, or inputs traced inside a user's jit or vmap, run them all in one
             call, one after the other. Measured on the registration benchmark's frame (12
-            problems, 25 starts, 2 cores, 2026-12-21): every start at full resolution 3.3-3.7 s
-            against 3.95-4.35 s in one call (1.1-1.3x), coarse to fine 0.37 s against 0.57 s.
+            problems, 25 starts, 2 cores, 2026-12-21, several runs): every start at full
+            resolution 3.3-4.2 s against 3.95-5.8 s in one call (1.1-1.45x), coarse to fine
+            0.37-0.41 s against 0.57-0.67 s.
 
     Returns:
         A :class:`Registration`. One compiled program; template and segment counts are padded
