@@ -17,9 +17,10 @@ table in mm (0 on the background).
 
 **Starts and batching (sec. 5.3.2).** Every template is registered from every segment
 centroid with 25 rotations uniformly spaced on the circle; every (template, segment) pair is an
-independent 25-start problem, solved by one compiled program per template grid size: a loop
-over the pairs of :func:`jaxpose.core.lsq.multistart_least_squares` (Levenberg-Marquardt on
-optimistix; the paper used scipy's TRF) with the starts of each pair vmapped. On a multi-core
+independent 25-start problem, solved by compiled loops over the pairs of
+:func:`jaxpose.core.lsq.multistart_least_squares` (Levenberg-Marquardt on optimistix; the paper
+used scipy's TRF) with the starts of each pair vmapped: one program per template grid size for
+the coarse level below and one per grid (and model kind) for full resolution. On a multi-core
 CPU the program runs once per pair, the pairs spread over host threads (:func:`register`'s
 ``threads``), since one call's loop runs on one core at a time. Sub-parts repeat
 across a frame's hypotheses, so the scorer registers each distinct one once, on a grid sized
@@ -354,66 +355,109 @@ def _coarse_level(image, present, templates):
     return coarse, weight, halved, template_offsets(size // 2)
 
 
-@partial(jax.jit, static_argnames="coarse_to_fine")
-def _register_pairs(image, present, templates, offsets, starts, template_of, start_of, count,
-                    coarse_to_fine, parallax, principal):  # fmt: skip
-    """The problems ``(templates[template_of[p]], starts[start_of[p]])`` for ``p < count``.
+_TO_COARSE = (np.array([1.0, 0.5, 0.5]), np.array([0.0, -0.25, -0.25]))
+"""Pose map ``(scale, shift)`` to the coarse level: ``x_coarse = (x - 1/2) / 2``."""
 
-    One compiled call for a whole frame. The problems run one after the other in a loop with
-    a traced trip count ``count`` (padding rows of the index arrays cost nothing): a vmapped
-    batch of problems steps until the slowest start of *all* of them has stopped (computing
-    every finished one meanwhile), whereas here each problem stops with its own slowest start,
-    measured 2.4x faster per frame on CPU; each problem's R starts stay vmapped (with
-    ``coarse_to_fine``, first on the coarse level, then the best :data:`REFINE_STARTS` at full
-    resolution; module docstring). With ``parallax`` (layers of the templates, on a grid of
-    their own, whose ``offsets`` are given) the full-resolution refinement is
-    :func:`_refine_layered` about the principal point ``principal``; the coarse level keeps
-    the canonical templates on their grid.
+
+@jax.jit
+def _coarse_search(image, present, templates, starts, template_of, start_of, count):
+    """The coarse level of problems ``(templates[template_of[p]], starts[start_of[p]])``,
+    ``p < count``: their :data:`REFINE_STARTS` best starts, mapped back to full resolution,
+    ``(P, M, 3)``, and the ``(P, R)`` coarse steps of every start.
+
+    The problems run one after the other in a loop with a traced trip count ``count`` (padding
+    rows of the index arrays cost nothing): a vmapped batch of problems steps until the slowest
+    start of *all* of them has stopped (computing every finished one meanwhile), whereas here
+    each problem stops with its own slowest start, measured 2.4x faster per frame on CPU; each
+    problem's R starts stay vmapped. One program per template grid side (and image shape),
+    whichever full-resolution model (:func:`_solve_full`) follows it.
     """
     num_rotations = starts.shape[1]
-    keep = min(REFINE_STARTS, num_rotations) if coarse_to_fine else num_rotations
+    keep = min(REFINE_STARTS, num_rotations)
     coarse_image, coarse_present, coarse_templates, coarse_offsets = _coarse_level(
         image, present, templates
     )
-    to_coarse = jnp.array([1.0, 0.5, 0.5]), jnp.array([0.0, -0.25, -0.25])  # x_c = (x - 1/2)/2
+    scale, shift = _TO_COARSE
 
     def body(p, out):
-        start = starts[start_of[p]]
-        coarse_steps = jnp.zeros(num_rotations, jnp.int32)
-        if coarse_to_fine:
-            args = (coarse_image, coarse_present, coarse_templates[template_of[p]],
-                    coarse_offsets)  # fmt: skip
-            coarse = multistart_least_squares(
-                warp_residuals, start * to_coarse[0] + to_coarse[1], args,
-                **COARSE_TO_FINE_OPTIONS,
-            )
-            _, best = jax.lax.top_k(-coarse.cost, keep)
-            start = (coarse.value[best] - to_coarse[1]) / to_coarse[0]
-            coarse_steps = coarse.num_steps
-        t = template_of[p]
-        options = COARSE_TO_FINE_OPTIONS if coarse_to_fine else SOLVER_OPTIONS
-        if parallax is None:
-            args = (image, present, templates[t], offsets)
-            res = multistart_least_squares(warp_residuals, start, args, **options)
-            pose, sse, steps = res.best_value, 2 * res.best_cost, res.num_steps
-        else:
-            layer_args = (*(a[t] for a in parallax), principal, offsets)
-            pose, sse, steps = _refine_layered(image, present, layer_args, start, options)
-        values, weight = _sample(pose, image, present, offsets)
-        sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
-        new = (pose, sse, sse_zero, steps, coarse_steps)
+        args = (coarse_image, coarse_present, coarse_templates[template_of[p]], coarse_offsets)
+        coarse = multistart_least_squares(
+            warp_residuals, starts[start_of[p]] * scale + shift, args, **COARSE_TO_FINE_OPTIONS
+        )
+        _, best = jax.lax.top_k(-coarse.cost, keep)
+        new = ((coarse.value[best] - shift) / scale, coarse.num_steps)
         return tuple(o.at[p].set(v) for o, v in zip(out, new, strict=True))
 
     size = template_of.shape[0]
+    out = (jnp.zeros((size, keep, 3), image.dtype), jnp.zeros((size, num_rotations), jnp.int32))
+    return jax.lax.fori_loop(0, count, body, out)
+
+
+@partial(jax.jit, static_argnames="coarse_to_fine")
+def _solve_full(image, present, model, offsets, starts, template_of, count, coarse_to_fine,
+                principal):  # fmt: skip
+    """The full-resolution solves of problems ``p < count``: starts ``starts[p]`` ``(M, 3)``,
+    template ``model[template_of[p]]``; returns their best poses, SSEs, zero-template SSEs and
+    ``(P, M)`` steps.
+
+    ``model`` is either the ``(T, S*S, C)`` canonical templates (eq. 7) or their
+    :class:`~jaxpose.assembly.parallax.ParallaxLayers` (:func:`_refine_layered` about the
+    principal point ``principal``), on the grid of ``offsets``; problems loop as in
+    :func:`_coarse_search`. With ``coarse_to_fine`` the starts are the coarse level's best and
+    take its options (:data:`COARSE_TO_FINE_OPTIONS`), else :data:`SOLVER_OPTIONS`. One
+    program per grid side, model kind (and, with layers, layer count): the coarse level's grid
+    is not part of it.
+    """
+    options = COARSE_TO_FINE_OPTIONS if coarse_to_fine else SOLVER_OPTIONS
+
+    def body(p, out):
+        t = template_of[p]
+        if isinstance(model, ParallaxLayers):
+            layer_args = (*(a[t] for a in model), principal, offsets)
+            pose, sse, steps = _refine_layered(image, present, layer_args, starts[p], options)
+        else:
+            res = multistart_least_squares(
+                warp_residuals, starts[p], (image, present, model[t], offsets), **options
+            )
+            pose, sse, steps = res.best_value, 2 * res.best_cost, res.num_steps
+        values, weight = _sample(pose, image, present, offsets)
+        sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
+        new = (pose, sse, sse_zero, steps)
+        return tuple(o.at[p].set(v) for o, v in zip(out, new, strict=True))
+
+    size, num_starts = starts.shape[:2]
     dtype = image.dtype
     out = (
         jnp.zeros((size, 3), dtype),
         jnp.zeros(size, dtype),
         jnp.zeros(size, dtype),
-        jnp.zeros((size, keep), jnp.int32),
-        jnp.zeros((size, num_rotations), jnp.int32),
+        jnp.zeros((size, num_starts), jnp.int32),
     )
     return jax.lax.fori_loop(0, count, body, out)
+
+
+def _register_pairs(image, present, templates, offsets, starts, template_of, start_of, count,
+                    coarse_to_fine, parallax, principal):  # fmt: skip
+    """The problems ``(templates[template_of[p]], starts[start_of[p]])`` for ``p < count``:
+    ``(pose, sse, sse_zero, num_steps, coarse_steps)``, each with a leading ``P`` axis.
+
+    Two compiled programs, each a loop over the problems: with ``coarse_to_fine`` the coarse
+    level (:func:`_coarse_search`, on the canonical templates' grid), then the full-resolution
+    solve from its best starts (:func:`_solve_full`; with ``parallax``, the layers on their own
+    grid, whose ``offsets`` are given). Split in two, the programs of the two levels do not
+    multiply: one coarse program per template grid and one full-resolution program per layer
+    grid, instead of one per pair of them.
+    """
+    if coarse_to_fine:
+        full_starts, coarse_steps = _coarse_search(image, present, templates, starts,
+                                                   template_of, start_of, count)  # fmt: skip
+    else:
+        full_starts = jnp.take(starts, start_of, axis=0)
+        coarse_steps = jnp.zeros(full_starts.shape[:2], jnp.int32)
+    model = templates if parallax is None else parallax
+    full = _solve_full(image, present, model, offsets, full_starts, template_of, count,
+                       coarse_to_fine, principal)  # fmt: skip
+    return (*full, coarse_steps)
 
 
 def _refine_layered(image, present, layer_args, starts, options):
@@ -449,13 +493,26 @@ def _refine_layered(image, present, layer_args, starts, options):
     return poses[best], sse[best], steps
 
 
+MIN_LAYER_CAPACITY = 4
+"""Layers of a multi-level sub-part are padded to at least this many (:func:`_layer_capacity`):
+the test world's tallest sub-parts have four levels, so one compiled program per layer grid
+serves all of them. A padded layer (zero weight) costs one sample of the layer grid each time
+the layers are composited, a few per start against tens of solver steps."""
+
+
+def _layer_capacity(n: int) -> int:
+    """``n`` layers rounded up to a power of two, at least :data:`MIN_LAYER_CAPACITY`."""
+    return max(MIN_LAYER_CAPACITY, _capacity(n))
+
+
 def _pad_problems(templates, starts, parallax, num_t: int, num_k: int):
     """``templates``, ``starts`` and ``parallax`` padded to ``num_t`` templates, ``num_k``
-    segments and a power-of-two layer count (:func:`_capacity`)."""
+    segments and :func:`_layer_capacity` layers."""
     templates = jnp.pad(templates, ((0, num_t - templates.shape[0]), (0, 0), (0, 0)))
     if parallax is not None:
         extra_t = num_t - parallax.layers.shape[0]
-        extra = ((0, extra_t), (0, _capacity(parallax.layers.shape[1]) - parallax.layers.shape[1]))
+        num_layers = parallax.layers.shape[1]
+        extra = ((0, extra_t), (0, _layer_capacity(num_layers) - num_layers))
         parallax = ParallaxLayers(
             jnp.pad(parallax.layers, extra + ((0, 0),) * 3),
             jnp.pad(parallax.factors, extra),
@@ -530,7 +587,7 @@ def register(
     principal_point: Any = None,
     threads: int | None = None,
 ) -> Registration:
-    """Register every template from every segment centroid (eq. 7, sec. 5.3.2), one program.
+    """Register every template from every segment centroid (eq. 7, sec. 5.3.2), compiled.
 
     Args:
         image: ``(H, W, C)`` (or ``(H, W)``) pre-processed image: RGB in [0, 1] or depth as
@@ -550,7 +607,7 @@ def register(
         principal_point: ``(2,)`` ``(x, y)`` px, required with ``parallax``.
         threads: host threads to solve the (template, segment) problems on (default: every
             core this process may use). With ``threads > 1`` and concrete inputs each problem
-            is one call of the compiled program, taken by whichever thread is free; the
+            is one call of the compiled programs, taken by whichever thread is free; the
             problems are solved exactly as in one call, so the result is the same.
             ``threads=1``, or inputs traced inside a user's jit or vmap, run them all in one
             call, one after the other. Measured on the registration benchmark's frame (12
@@ -559,8 +616,11 @@ def register(
             0.37-0.41 s against 0.57-0.67 s.
 
     Returns:
-        A :class:`Registration`. One compiled program; template and segment counts are padded
-        to powers of two, so a frame with the same ``(H, W, C, S, R)`` and counts in the same
+        A :class:`Registration`. Two compiled programs, the coarse level's (keyed by the
+        template grid) and the full-resolution solve's (keyed by its grid: the templates', or
+        the layers' with ``parallax``, and the padded layer count); template and segment
+        counts are padded to powers of two (with threads: one template and one segment per
+        call), so a frame with the same ``(H, W, C, S, R)`` and counts in the same
         power-of-two ranges does not trace again.
 
     Raises:
@@ -685,7 +745,7 @@ def _reach_px(boxes: BlockBoxes, centroids: np.ndarray, principal: np.ndarray) -
 
 
 def _register_distinct(image, missing, parts, centroids, modality, options, principal):
-    """Gains ``(D, K)`` and poses ``(D, K, 3)`` of distinct ``parts``, one compiled
+    """Gains ``(D, K)`` and poses ``(D, K, 3)`` of distinct ``parts``, one
     :func:`register` call per grid size (:func:`grid_size_px`); with a ``principal`` point
     the layers of multi-level parts move with their parallax."""
     gain = np.zeros((len(parts), len(centroids)))

@@ -13,7 +13,7 @@ settings (:class:`ParserSettings`).
 **Per parsed frame** (:func:`score_video`): sec. 5.2 pre-processing (:func:`preprocess_frame`:
 RANSAC table plane, foreground above it, left-most columns masked, pixel classes, SLIC voting
 and object proposals), then every state of the space is registered to the frame (eq. 7, all
-sub-parts of all hypotheses from all proposal centroids with 25 rotations by one compiled program,
+sub-parts of all hypotheses from all proposal centroids with 25 rotations by compiled programs,
 Hungarian assignment of sub-parts to segments) and scored by eq. 2: one row of the ``(T, S)``
 log-likelihood matrix log P(I_t, p*_t | s). **Decoding** (:func:`decode`): Viterbi max-sum
 (eq. 5) with beam pruning coefficient G (eq. 6) from the empty state.
@@ -499,7 +499,7 @@ def score_modalities(
     """Pre-process the parsed frames once and score the states on each, per modality.
 
     Every scored state is registered to the frame (eq. 7, all sub-parts from all proposal
-    centroids with ``settings.num_rotations`` rotations by one compiled program per modality,
+    centroids with ``settings.num_rotations`` rotations by compiled programs per modality,
     Hungarian assignment of sub-parts to segments) and scored by eq. 2 (sec. 4.2.2), in RGB
     and in depth separately; the combined RGB-D score is their sum (sec. 5.3.2).
 
