@@ -11,11 +11,13 @@ Parts, each a module with ``run(quick: bool)``:
 
 from __future__ import annotations
 
-from benchmarks.assembly import parsing, registration
-
 DESCRIPTION = "assembly parsing (paper 003): Tables 1-2, Fig. 8, registration vs scipy TRF"
 
 
 def run(quick: bool = False) -> dict:
     """Run both parts: ``{"registration": {...}, "controlled": ..., "child": ..., ...}``."""
+    # imported here, not at the top: ``python -m benchmarks.assembly.parsing`` imports this
+    # package first, and runpy warns when the package has already imported the module it runs
+    from benchmarks.assembly import parsing, registration
+
     return {"registration": registration.run(quick=quick), **parsing.run(quick=quick)}
