@@ -359,38 +359,46 @@ _TO_COARSE = (np.array([1.0, 0.5, 0.5]), np.array([0.0, -0.25, -0.25]))
 """Pose map ``(scale, shift)`` to the coarse level: ``x_coarse = (x - 1/2) / 2``."""
 
 
+def _each_problem(solve, size: int, count):
+    """``solve(p)`` (a tuple of arrays) for ``p < count`` stacked into rows of ``size``-row
+    outputs (rows from ``count`` on stay zero), one problem after the other in a loop with the
+    traced trip count ``count``: a vmapped batch of problems steps until the slowest start of
+    *all* of them has stopped (computing every finished one meanwhile), whereas here each
+    problem stops with its own slowest start, measured 2.4x faster per frame on CPU."""
+    shapes = jax.eval_shape(solve, jnp.zeros((), jnp.int32))
+    out = tuple(jnp.zeros((size, *a.shape), a.dtype) for a in shapes)
+
+    def body(p, out):
+        return tuple(o.at[p].set(v) for o, v in zip(out, solve(p), strict=True))
+
+    return jax.lax.fori_loop(0, count, body, out)
+
+
 @jax.jit
 def _coarse_search(image, present, templates, starts, template_of, start_of, count):
     """The coarse level of problems ``(templates[template_of[p]], starts[start_of[p]])``,
     ``p < count``: their :data:`REFINE_STARTS` best starts, mapped back to full resolution,
     ``(P, M, 3)``, and the ``(P, R)`` coarse steps of every start.
 
-    The problems run one after the other in a loop with a traced trip count ``count`` (padding
-    rows of the index arrays cost nothing): a vmapped batch of problems steps until the slowest
-    start of *all* of them has stopped (computing every finished one meanwhile), whereas here
-    each problem stops with its own slowest start, measured 2.4x faster per frame on CPU; each
-    problem's R starts stay vmapped. One program per template grid side (and image shape),
+    The problems loop (:func:`_each_problem`; padding rows of the index arrays cost nothing),
+    each problem's R starts vmapped. One program per template grid side (and image shape),
     whichever full-resolution model (:func:`_solve_full`) follows it.
     """
-    num_rotations = starts.shape[1]
-    keep = min(REFINE_STARTS, num_rotations)
+    keep = min(REFINE_STARTS, starts.shape[1])
     coarse_image, coarse_present, coarse_templates, coarse_offsets = _coarse_level(
         image, present, templates
     )
     scale, shift = _TO_COARSE
 
-    def body(p, out):
+    def solve(p):
         args = (coarse_image, coarse_present, coarse_templates[template_of[p]], coarse_offsets)
         coarse = multistart_least_squares(
             warp_residuals, starts[start_of[p]] * scale + shift, args, **COARSE_TO_FINE_OPTIONS
         )
         _, best = jax.lax.top_k(-coarse.cost, keep)
-        new = ((coarse.value[best] - shift) / scale, coarse.num_steps)
-        return tuple(o.at[p].set(v) for o, v in zip(out, new, strict=True))
+        return (coarse.value[best] - shift) / scale, coarse.num_steps
 
-    size = template_of.shape[0]
-    out = (jnp.zeros((size, keep, 3), image.dtype), jnp.zeros((size, num_rotations), jnp.int32))
-    return jax.lax.fori_loop(0, count, body, out)
+    return _each_problem(solve, template_of.shape[0], count)
 
 
 @partial(jax.jit, static_argnames="coarse_to_fine")
@@ -402,15 +410,15 @@ def _solve_full(image, present, model, offsets, starts, template_of, count, coar
 
     ``model`` is either the ``(T, S*S, C)`` canonical templates (eq. 7) or their
     :class:`~jaxpose.assembly.parallax.ParallaxLayers` (:func:`_refine_layered` about the
-    principal point ``principal``), on the grid of ``offsets``; problems loop as in
-    :func:`_coarse_search`. With ``coarse_to_fine`` the starts are the coarse level's best and
+    principal point ``principal``), on the grid of ``offsets``; problems loop
+    (:func:`_each_problem`). With ``coarse_to_fine`` the starts are the coarse level's best and
     take its options (:data:`COARSE_TO_FINE_OPTIONS`), else :data:`SOLVER_OPTIONS`. One
     program per grid side, model kind (and, with layers, layer count): the coarse level's grid
     is not part of it.
     """
     options = COARSE_TO_FINE_OPTIONS if coarse_to_fine else SOLVER_OPTIONS
 
-    def body(p, out):
+    def solve(p):
         t = template_of[p]
         if isinstance(model, ParallaxLayers):
             layer_args = (*(a[t] for a in model), principal, offsets)
@@ -421,19 +429,9 @@ def _solve_full(image, present, model, offsets, starts, template_of, count, coar
             )
             pose, sse, steps = res.best_value, 2 * res.best_cost, res.num_steps
         values, weight = _sample(pose, image, present, offsets)
-        sse_zero = jnp.sum(weight[:, None] ** 2 * values**2)
-        new = (pose, sse, sse_zero, steps)
-        return tuple(o.at[p].set(v) for o, v in zip(out, new, strict=True))
+        return pose, sse, jnp.sum(weight[:, None] ** 2 * values**2), steps
 
-    size, num_starts = starts.shape[:2]
-    dtype = image.dtype
-    out = (
-        jnp.zeros((size, 3), dtype),
-        jnp.zeros(size, dtype),
-        jnp.zeros(size, dtype),
-        jnp.zeros((size, num_starts), jnp.int32),
-    )
-    return jax.lax.fori_loop(0, count, body, out)
+    return _each_problem(solve, starts.shape[0], count)
 
 
 def _register_pairs(image, present, templates, offsets, starts, template_of, start_of, count,
@@ -452,7 +450,7 @@ def _register_pairs(image, present, templates, offsets, starts, template_of, sta
         full_starts, coarse_steps = _coarse_search(image, present, templates, starts,
                                                    template_of, start_of, count)  # fmt: skip
     else:
-        full_starts = jnp.take(starts, start_of, axis=0)
+        full_starts = starts[start_of]
         coarse_steps = jnp.zeros(full_starts.shape[:2], jnp.int32)
     model = templates if parallax is None else parallax
     full = _solve_full(image, present, model, offsets, full_starts, template_of, count,
@@ -527,7 +525,7 @@ def _register_all(image, present, templates, offsets, starts, coarse_to_fine, pa
     """Every template (T) x segment (K) problem, R starts each.
 
     One call solves them one after the other, with the template and segment counts padded to
-    powers of two (:func:`_capacity`), so frames of similar counts share the program. With
+    powers of two (:func:`_capacity`), so frames of similar counts share the programs. With
     ``threads > 1`` and concrete inputs each problem is a call of its own on the one template
     and the one segment it needs (``T = K = 1``: one program for every count, fewer programs
     to compile and keep loaded), and the calls run on host threads, each thread taking the next
