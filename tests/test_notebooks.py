@@ -7,13 +7,20 @@ import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((Path(__file__).parents[1] / "notebooks").glob("*.ipynb"))
+# The assembly notebook runs in the xdist group of the parser's tests, after them: its kernel
+# loads their registration programs from the run's compilation cache (tests/conftest.py).
+PROGRAM_GROUPS = {"assembly.ipynb": "assembly_programs"}
 
 
 def test_there_are_notebooks():
     assert NOTEBOOKS
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, id=p.name, marks=[pytest.mark.xdist_group(PROGRAM_GROUPS[p.name])]
+                  if p.name in PROGRAM_GROUPS else []) for p in NOTEBOOKS],  # fmt: skip
+)
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("JAXPOSE_QUICK", "1")  # the kernel inherits it: the quick configuration
     nb = nbformat.read(path, as_version=4)

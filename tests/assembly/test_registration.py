@@ -17,6 +17,9 @@ SHAPE = (72, 96)
 PART = {4: P(0.0, 0.0, 0.0, 0), 2: P(16.0, 0.0, 19.2, 0)}  # blue 2x2 on a red 2x4
 OTHER = {4: P(0.0, 0.0, 0.0, 0), 1: P(16.0, 0.0, 19.2, 0)}  # the same shape, a green 2x2
 TRUE_POSE = np.array([2.3, 47.4, 35.8])  # > 90 degrees
+# Eight rotation starts (not the paper's 25, which the benchmark uses): the count is not what these
+# tests check, and with one count they share their compiled programs.
+R = 8
 
 
 def numpy_residual(params, image, present, template, offsets):
@@ -66,7 +69,7 @@ def _angle_error_deg(a, b):
 def test_recovers_a_known_planar_pose(templates):
     _, t = templates
     rgb, _, missing, centroid = _frame()
-    result = reg.register(rgb, missing, t, centroid)
+    result = reg.register(rgb, missing, t, centroid, num_rotations=R)
     pose = np.asarray(result.pose[0, 0])
     assert _angle_error_deg(pose[0], TRUE_POSE[0]) < 1.0
     assert np.linalg.norm(pose[1:] - TRUE_POSE[1:]) < 0.5
@@ -92,9 +95,9 @@ def test_coarse_level_maps_the_pose_and_both_searches_agree(templates):
 
     for delta in ([0.05, 0, 0], [0, 0.5, 0], [0, 0, -0.5], [-0.05, -0.5, 0.5]):
         assert sse(mapped) < sse(mapped + np.array(delta))
-    fine = reg.register(rgb, missing, t, centroid, num_rotations=8, coarse_to_fine=False)
-    both = reg.register(rgb, missing, t, centroid, num_rotations=8)
-    assert fine.num_steps.shape == (1, 1, 8) and both.num_steps.shape == (1, 1, reg.REFINE_STARTS)
+    fine = reg.register(rgb, missing, t, centroid, num_rotations=R, coarse_to_fine=False)
+    both = reg.register(rgb, missing, t, centroid, num_rotations=R)
+    assert fine.num_steps.shape == (1, 1, R) and both.num_steps.shape == (1, 1, reg.REFINE_STARTS)
     assert np.all(np.asarray(both.coarse_steps) > 0) and not np.any(np.asarray(fine.coarse_steps))
     np.testing.assert_allclose(both.pose[0, 0], fine.pose[0, 0], atol=0.05)
     assert float(both.sse[0, 0]) == pytest.approx(float(fine.sse[0, 0]), rel=1e-3)
@@ -102,23 +105,23 @@ def test_coarse_level_maps_the_pose_and_both_searches_agree(templates):
 
 def test_masked_occluder_does_not_move_the_optimum(templates):
     _, t = templates
-    clean = reg.register(*_frame()[::2], t, _frame()[3])
+    clean = reg.register(*_frame()[::2], t, _frame()[3], num_rotations=R)
     rgb, _, missing, centroid = _frame(occluder=True)
-    masked = reg.register(rgb, missing, t, centroid)
+    masked = reg.register(rgb, missing, t, centroid, num_rotations=R)
     np.testing.assert_allclose(masked.pose[0, 0], clean.pose[0, 0], atol=0.15)
     assert float(masked.sse[0, 0]) < float(clean.sse[0, 0])  # hand pixels left out
-    unmasked = reg.register(rgb, np.zeros(SHAPE, bool), t, centroid)
+    unmasked = reg.register(rgb, np.zeros(SHAPE, bool), t, centroid, num_rotations=R)
     assert float(unmasked.sse[0, 0]) > float(masked.sse[0, 0]) + 10.0
 
 
 def test_best_cost_is_no_worse_than_scipy_trf_from_the_same_starts(templates):
     size, t = templates
     rgb, _, missing, centroid = _frame(seed=3)
-    ours = reg.register(rgb, missing, t, centroid, num_rotations=25)
+    ours = reg.register(rgb, missing, t, centroid, num_rotations=R)
     present = (~missing).astype(np.float64)
     offsets = np.asarray(reg.template_offsets(size), np.float64)
     flat = np.asarray(t[0], np.float64).reshape(-1, 3)
-    starts = np.asarray(reg.registration_starts(centroid), np.float64)[0]
+    starts = np.asarray(reg.registration_starts(centroid, R), np.float64)[0]
     args = (rgb, present, flat, offsets)
     scipy_best = min(least_squares(numpy_residual, s, method="trf", args=args).cost for s in starts)
     ours_cost = 0.5 * np.sum(numpy_residual(np.asarray(ours.pose[0, 0], np.float64), *args) ** 2)
@@ -134,7 +137,7 @@ def test_problems_on_threads_equal_one_call(templates, coarse_to_fine):
     both = np.concatenate([np.asarray(t), reg.render_parts([boxes_from_layout(OTHER)],
                                                            t.shape[1], "rgb")])  # fmt: skip
     centroids = np.concatenate([centroid, centroid + [[9.0, -4.0]]])
-    kwargs = dict(num_rotations=6, coarse_to_fine=coarse_to_fine)
+    kwargs = dict(num_rotations=R, coarse_to_fine=coarse_to_fine)
     one = reg.register(rgb, missing, both, centroids, threads=1, **kwargs)
     for threads in (2, 3):
         split = reg.register(rgb, missing, both, centroids, threads=threads, **kwargs)
@@ -166,7 +169,7 @@ def test_assignment_brute_force_small():
 def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
     rgb, depth, missing, centroid = _frame()
     hyps = [[boxes_from_layout(PART)], [boxes_from_layout(OTHER)], []]
-    kw = {"rgb": rgb, "depth": depth, "num_rotations": 6}
+    kw = {"rgb": rgb, "depth": depth, "num_rotations": R}
     both = reg.score_hypotheses(hyps, centroid, missing, modality="combined", **kw)
     by_rgb = reg.score_hypotheses(hyps, centroid, missing, modality="rgb", **kw)
     by_depth = reg.score_hypotheses(hyps, centroid, missing, modality="depth", **kw)
@@ -194,7 +197,7 @@ def test_scorer_equals_registering_each_hypothesis_on_its_own():
     layouts = [[PART], [OTHER], [PART, single], [], [single], [wide, PART], [PART]]
     hyps = [[boxes_from_layout(p) for p in hyp] for hyp in layouts]
     assert len({reg.grid_size_px(b) for hyp in hyps for b in hyp}) == 3
-    scores = reg.score_hypotheses(hyps, centroids, missing, rgb=rgb, num_rotations=6)
+    scores = reg.score_hypotheses(hyps, centroids, missing, rgb=rgb, num_rotations=R)
     n = rgb.size
     e0 = np.sum(rgb**2)
     for h, hyp in enumerate(hyps):
@@ -206,7 +209,7 @@ def test_scorer_equals_registering_each_hypothesis_on_its_own():
                     missing,
                     reg.render_parts([b], reg.grid_size_px(b), "rgb"),
                     centroids,
-                    num_rotations=6,
+                    num_rotations=R,
                 )
                 for b in hyp
             ]
@@ -228,10 +231,10 @@ def test_no_retrace_for_a_second_frame_of_the_same_shapes(templates, trace_count
     _, t = templates
     traces = trace_counter(reg, "_sample")
     rgb, _, missing, centroid = _frame(seed=1)
-    reg.register(rgb, missing, t, centroid)
+    reg.register(rgb, missing, t, centroid, num_rotations=R)
     first = len(traces)
     rgb, _, missing, centroid = _frame(pose=TRUE_POSE + [0.5, 3.0, -2.0], seed=2)
-    reg.register(rgb, missing, t, centroid)
+    reg.register(rgb, missing, t, centroid, num_rotations=R)
     assert len(traces) == first
 
 

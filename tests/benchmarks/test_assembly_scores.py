@@ -9,6 +9,8 @@ from jaxpose.methods import assembly_parser as ap
 from jaxpose.synth.block_video_io import read_block_video
 from jaxpose.synth.blocks import VideoConfig, build_video, save_video
 
+pytestmark = pytest.mark.xdist_group("assembly_programs")  # the demo's programs (tests/conftest.py)
+
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
@@ -16,7 +18,7 @@ def tiny(tmp_path_factory):
     root = tmp_path_factory.mktemp("set") / "controlled-n1-seed0"
     config = VideoConfig(hold_frames=(4, 4), reach_frames=1)
     save_video(build_video("tower", "controlled", 1, config=config), root / "video_000")
-    settings = ap.ParserSettings(num_rotations=2)
+    settings = ap.ParserSettings(num_rotations=8)
     model = ap.AssemblyModel.train([root / "video_000"], jax.random.key(0), settings=settings,
                                    max_pixels=5_000)  # fmt: skip
     return model, read_block_video(root / "video_000")
