@@ -166,9 +166,14 @@ COARSE_TO_FINE_OPTIONS: dict[str, Any] = {
     **SOLVER_OPTIONS,
     "max_steps": 100,
     "early_exit": EarlyExit(patience=10, margin=0.1),
+    "lanes": (4,),
 }
 """Options of both pyramid levels of the coarse-to-fine search (module docstring): a tighter
-budget, since the coarse level ranks the starts and only the best few are refined."""
+budget, since the coarse level ranks the starts and only the best few are refined. One lane
+stage: each stage is another compiled copy of the solver step, and with the short budget the
+narrower ones save no run time. On the benchmark frame (25 rotations) the first call, compiles
+included, took 7.7-8.9 s instead of 20-25 s with the full search's lanes, and the repeated
+call 0.37-0.39 s against 0.34-0.44 s, with the same poses and costs."""
 
 
 def template_size_px(
