@@ -134,8 +134,8 @@ def _assembly(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="jaxpose-assembly-") as scratch:
         if args.demo:
             train, video = _assembly_demo_folders(Path(scratch))
-            settings = parser.ParserSettings(num_rotations=8)
-            model = parser.AssemblyModel.train(train, jax.random.key(args.seed), settings=settings)
+            model = parser.AssemblyModel.train(train, jax.random.key(args.seed),
+                                               settings=parser.QUICK_SETTINGS)  # fmt: skip
         else:
             if args.video_dir is None or not args.train:
                 raise ValueError("VIDEO_DIR and --train DIR... are required (or use --demo)")

@@ -18,8 +18,8 @@ def test_there_are_notebooks():
 
 @pytest.mark.parametrize(
     "path",
-    [pytest.param(p, id=p.name, marks=[pytest.mark.xdist_group(PROGRAM_GROUPS[p.name])]
-                  if p.name in PROGRAM_GROUPS else []) for p in NOTEBOOKS],  # fmt: skip
+    [pytest.param(p, id=p.name, marks=pytest.mark.xdist_group(PROGRAM_GROUPS.get(p.name, __name__)))
+     for p in NOTEBOOKS],  # fmt: skip
 )
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("JAXPOSE_QUICK", "1")  # the kernel inherits it: the quick configuration

@@ -29,9 +29,9 @@ Images: RGB uint8 (``[0, 1]`` floats inside), depth in mm (NaN = missing), pixel
 (column, row). Registered poses are ``(theta [rad], tx [px], ty [px])`` of eq. 7
 (:func:`jaxpose.render.render_template`).
 
-Public API: ``MODALITIES``, ``ParserSettings``, ``DEFAULT_SETTINGS``, ``AssemblyModel``,
-``Preprocessed``, ``preprocess_frame``, ``VideoScores``, ``score_modalities``, ``score_video``,
-``ParseResult``,
+Public API: ``MODALITIES``, ``ParserSettings``, ``DEFAULT_SETTINGS``, ``QUICK_SETTINGS``,
+``AssemblyModel``, ``Preprocessed``, ``preprocess_frame``, ``VideoScores``, ``score_modalities``,
+``score_video``, ``ParseResult``,
 ``decode``, ``parse_video``, ``overlay``, ``parse_video_folder``.
 """
 
@@ -84,6 +84,7 @@ __all__ = [
     "MODALITIES",
     "ParserSettings",
     "DEFAULT_SETTINGS",
+    "QUICK_SETTINGS",
     "AssemblyModel",
     "Preprocessed",
     "preprocess_frame",
@@ -134,6 +135,10 @@ class ParserSettings(NamedTuple):
 
 DEFAULT_SETTINGS = ParserSettings()
 """The paper's settings (25 rotations, left tenth masked, the vision layer's thresholds)."""
+
+QUICK_SETTINGS = DEFAULT_SETTINGS._replace(num_rotations=8)
+"""The paper's settings with 8 rotation starts: ``jaxpose assembly --demo`` and the tests, which
+thereby share their compiled registration programs."""
 
 
 def _check_settings(settings: Any) -> ParserSettings:

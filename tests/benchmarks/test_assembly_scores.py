@@ -18,9 +18,8 @@ def tiny(tmp_path_factory):
     root = tmp_path_factory.mktemp("set") / "controlled-n1-seed0"
     config = VideoConfig(hold_frames=(4, 4), reach_frames=1)
     save_video(build_video("tower", "controlled", 1, config=config), root / "video_000")
-    settings = ap.ParserSettings(num_rotations=8)
-    model = ap.AssemblyModel.train([root / "video_000"], jax.random.key(0), settings=settings,
-                                   max_pixels=5_000)  # fmt: skip
+    model = ap.AssemblyModel.train([root / "video_000"], jax.random.key(0),
+                                   settings=ap.QUICK_SETTINGS, max_pixels=5_000)  # fmt: skip
     return model, read_block_video(root / "video_000")
 
 

@@ -12,11 +12,11 @@ from jaxpose.methods import assembly_parser as ap
 from jaxpose.synth.block_video_io import read_block_video
 from jaxpose.synth.blocks import VideoConfig, build_video, save_video
 
-# Eight rotation starts, as `jaxpose assembly --demo` and the quick notebook, in their xdist group:
-# one worker compiles the registration programs of them all (tests/conftest.py).
+# The demo's settings, in its xdist group: one worker compiles the registration programs of them
+# all (tests/conftest.py).
 pytestmark = pytest.mark.xdist_group("assembly_programs")
 SHORT = VideoConfig(hold_frames=(4, 4), reach_frames=1)
-SETTINGS = ap.ParserSettings(num_rotations=8)
+SETTINGS = ap.QUICK_SETTINGS
 
 
 @pytest.fixture(scope="module")
