@@ -61,11 +61,26 @@ registered poses (overlaps and occlusions between sub-parts ignored, sec. 4.1.1)
 where ``E_0 = sum_present I^2`` is the SSE of the empty scene (all background) and
 ``G_c = SSE_c(zero template) - SSE_c(T_c)`` the SSE the template of sub-part ``c`` removes at
 its pose (both over its grid). So hypotheses with any number of sub-parts, the empty state
-included (``G = 0``), are scored on the same pixels. Several sub-parts: each gets a distinct
-segment by the assignment maximising ``sum_c G_c`` (Hungarian algorithm, sec. 5.3.2,
-:func:`assign`); with more sub-parts than segments the unassigned ones add nothing. The
-combined RGB-D score is the sum of the two modalities' log-probabilities, each registered
-separately (sec. 5.3.2).
+included (``G = 0``), are scored on the same pixels. The combined RGB-D score is the sum of the
+two modalities' log-probabilities, each registered separately (sec. 5.3.2).
+
+**Every sub-part is somewhere.** Eq. 2 renders the template of the *whole* state, so each
+sub-part has a pose in the image, and the placements of a hypothesis' sub-parts are chosen
+together by the assignment maximising ``sum_c G_c`` (Hungarian algorithm, sec. 5.3.2,
+:func:`assign`) over three kinds of place, each taken by at most one sub-part:
+
+* a segment classified as blocks, registered from its centroid (the gain above);
+* an *occluder*, a region classified as hands (missing data, sec. 5.3.2), registered from its
+  centroid with the gain capped at 0: a sub-part hidden under a hand explains none of the
+  visible pixels (those belong to the sub-parts on the segments), and pays for the part of its
+  template that sticks out onto the table;
+* the bare table, its own place for every sub-part: ``G_c = -sum T_c^2``, the template drawn on
+  the empty background.
+
+So a state cannot claim a sub-part that the frame shows nowhere for free: with more sub-parts
+than segments, the extra ones must fit under the hands or pay their whole template energy (the
+empty table is present data). Without the third kind, a hypothesis with an extra sub-part
+would tie with the state that lacks it, and the transition prior alone would choose.
 
 Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``PARALLAX_PASSES``,
 ``SOLVER_OPTIONS``, ``COARSE_TO_FINE_OPTIONS``, ``template_size_px``, ``GRID_LADDER``,
@@ -718,9 +733,10 @@ class HypothesisScores(NamedTuple):
     Attributes:
         log_lik: ``(N_h,)`` log P(I | p*, s) of eq. 2 (module docstring); with
             ``modality="combined"`` the sum of the RGB and depth values.
-        segments: per hypothesis, the segment index of each sub-part (``-1``: unassigned).
+        segments: per hypothesis, where each sub-part was placed: ``k < K`` the segment
+            ``k``, ``K + j`` the occluder ``j``, ``-1`` the bare table.
         poses: per hypothesis, ``(C_h, 3)`` registered ``(theta, tx, ty)`` of each sub-part
-            (NaN where unassigned); for ``"combined"``, the RGB poses.
+            (NaN on the bare table); for ``"combined"``, the RGB poses.
     """
 
     log_lik: np.ndarray
@@ -747,33 +763,66 @@ def _reach_px(boxes: BlockBoxes, centroids: np.ndarray, principal: np.ndarray) -
     return farthest + PARALLAX_DRIFT_PX + float(np.linalg.norm(origin))
 
 
-def _register_distinct(image, missing, parts, centroids, modality, options, principal):
-    """Gains ``(D, K)`` and poses ``(D, K, 3)`` of distinct ``parts``, one
-    :func:`register` call per grid size (:func:`grid_size_px`); with a ``principal`` point
-    the layers of multi-level parts move with their parallax."""
-    gain = np.zeros((len(parts), len(centroids)))
-    pose = np.zeros((len(parts), len(centroids), 3))
+def _register_distinct(image, missing, parts, starts, modality, options, principal):
+    """Gains ``(D, K)``, poses ``(D, K, 3)`` and template energies ``(D,)`` (the sum of squares
+    of each canonical template, :func:`_placements`) of distinct ``parts`` registered from the
+    ``K`` centroids ``starts``, one :func:`register` call per grid size (:func:`grid_size_px`);
+    with a ``principal`` point the layers of multi-level parts move with their parallax."""
+    gain = np.zeros((len(parts), len(starts)))
+    pose = np.zeros((len(parts), len(starts), 3))
+    energy = np.zeros(len(parts))
     buckets: dict[tuple[int, int], list[int]] = {}
     for i, boxes in enumerate(parts):
         size = grid_size_px(boxes)
-        layered = principal is not None and len(layer_heights(boxes)) > 1
-        wide = grid_size_px(boxes, _reach_px(boxes, centroids, principal)) if layered else 0
+        layered = principal is not None and len(layer_heights(boxes)) > 1 and len(starts) > 0
+        wide = grid_size_px(boxes, _reach_px(boxes, starts, principal)) if layered else 0
         buckets.setdefault((size, wide), []).append(i)
     for (size, wide), members in sorted(buckets.items()):
         chosen = [parts[i] for i in members]
         templates = render_parts(chosen, size, modality)
+        energy[members] = np.sum(np.asarray(templates, np.float64) ** 2, axis=(1, 2, 3))
+        if not len(starts):
+            continue
         camera = {}
         if wide:
             camera = {"parallax": render_layers(chosen, wide, modality),
                       "principal_point": principal}  # fmt: skip
         drop_programs_near_map_limit()  # long runs over many shape buckets (jaxpose._programs)
-        reg = register(image, missing, templates, centroids, **options, **camera)
+        reg = register(image, missing, templates, starts, **options, **camera)
         gain[members] = np.asarray(reg.sse_zero - reg.sse, np.float64)
         pose[members] = np.asarray(reg.pose)
-    return gain, pose
+    return gain, pose, energy
 
 
-def _score_modality(image, missing, hypotheses, centroids, modality, options, principal):
+def _placements(gain, energy, num_segments):
+    """Where each sub-part of one hypothesis goes, and the SSE it removes (module docstring).
+
+    Args:
+        gain: ``(C, K + J)`` gains of the hypothesis' sub-parts registered from the ``K``
+            segment centroids, then the ``J`` occluder centroids.
+        energy: ``(C,)`` template energies ``sum T^2``: minus the gain of the sub-part on the
+            bare table.
+        num_segments: ``K``.
+
+    Returns:
+        ``(column (C,), total)``: each sub-part's column of ``gain`` (``-1``: the bare table)
+        and the summed gain, from the Hungarian assignment over the segments, the occluders
+        (gain capped at 0) and one table place per sub-part.
+    """
+    count = len(energy)
+    placed = np.concatenate([gain[:, :num_segments], np.minimum(gain[:, num_segments:], 0.0)], 1)
+    # a sub-part may lie on its own table place only: any other is worse than every placement
+    never = 1.0 + 2.0 * (np.abs(placed).sum() + energy.sum())
+    table = np.full((count, count), -never)
+    np.fill_diagonal(table, -energy)
+    options = np.concatenate([placed, table], 1)
+    rows, cols = assign(-options)
+    column = np.where(cols < placed.shape[1], cols, -1)
+    return column[np.argsort(rows)], float(options[rows, cols].sum())
+
+
+def _score_modality(image, missing, hypotheses, centroids, occluders, modality, options,
+                    principal):  # fmt: skip
     image, present = _check_image(image, missing)
     sigma2 = SIGMA2[modality]
     num = float(np.asarray(present).sum()) * image.shape[2]
@@ -792,21 +841,20 @@ def _score_modality(image, missing, hypotheses, centroids, modality, options, pr
                 parts.append(boxes)
             rows.append(index[key])
         which.append(np.array(rows, int))
-    if parts and len(centroids):
-        gain_all, pose_all = _register_distinct(image, missing, parts, centroids, modality,
-                                                options, principal)  # fmt: skip
+    starts = np.concatenate([np.asarray(centroids, np.float64).reshape(-1, 2),
+                             np.asarray(occluders, np.float64).reshape(-1, 2)])  # fmt: skip
+    if parts:
+        registered = _register_distinct(image, missing, parts, starts, modality, options,
+                                        principal)  # fmt: skip
+        gain_all, pose_all, energy_all = registered
     log_lik, segments, poses = [], [], []
     for rows_of in which:
-        count = len(rows_of)
-        seg = np.full(count, -1)
-        pose = np.full((count, 3), np.nan)
-        total = 0.0
-        if count and len(centroids):  # no segment: nothing to assign, every gain is 0
-            gain = gain_all[rows_of]
-            rows, cols = assign(-gain)
-            seg[rows] = cols
-            pose[rows] = pose_all[rows_of[rows], cols]
-            total = float(gain[rows, cols].sum())
+        seg, total = np.full(len(rows_of), -1), 0.0
+        pose = np.full((len(rows_of), 3), np.nan)
+        if len(rows_of):
+            seg, total = _placements(gain_all[rows_of], energy_all[rows_of], len(centroids))
+            on = seg >= 0
+            pose[on] = pose_all[rows_of[on], seg[on]]
         log_lik.append(-(e0 - total) / (2 * sigma2) + const)
         segments.append(seg)
         poses.append(pose)
@@ -824,15 +872,15 @@ def score_hypotheses(
     num_rotations: int = NUM_ROTATIONS,
     coarse_to_fine: bool = True,
     principal_point: Any = None,
+    occluders: Any = None,
 ) -> HypothesisScores:
     """Score a frame's state hypotheses by registration (sec. 4.2.2) and eq. 2.
 
     Args:
         hypotheses: per hypothesis, the :class:`BlockBoxes` of each sub-part (an empty
             sequence for the empty state).
-        centroids: ``(K, 2)`` centroids ``(x, y)`` px of the segments classified as blocks;
-            with ``K = 0`` nothing is registered and every hypothesis scores as the empty
-            scene.
+        centroids: ``(K, 2)`` centroids ``(x, y)`` px of the segments classified as blocks
+            (``K`` may be 0).
         missing: ``(H, W)`` bool mask of missing (hand) pixels.
         rgb: ``(H, W, 3)`` pre-processed colour image in [0, 1] (for ``"rgb"``/``"combined"``).
         depth: ``(H, W)`` height above the table in mm (for ``"depth"``/``"combined"``).
@@ -842,6 +890,8 @@ def score_hypotheses(
         principal_point: ``(2,)`` ``(x, y)`` px of the camera: multi-level sub-parts are then
             registered with the parallax of their layers (:mod:`jaxpose.assembly.parallax`);
             ``None``: eq. 7's single rigid motion for every sub-part.
+        occluders: ``(J, 2)`` centroids ``(x, y)`` px of the regions classified as hands,
+            where a sub-part may lie hidden (module docstring); ``None``: no such region.
 
     Returns:
         A :class:`HypothesisScores`. Each distinct sub-part (equal :class:`BlockBoxes`) is
@@ -864,6 +914,9 @@ def score_hypotheses(
         if not isinstance(hyp, Sequence) or not all(isinstance(b, BlockBoxes) for b in hyp):
             raise ValueError(f"hypotheses[{i}]: expected a sequence of BlockBoxes")
     check_array("centroids", centroids, (None, 2), allow_empty=True)
+    if occluders is None:
+        occluders = np.zeros((0, 2))
+    check_array("occluders", occluders, (None, 2), allow_empty=True)
     used = ("rgb", "depth") if modality == "combined" else (modality,)
     images = {"rgb": rgb, "depth": depth}
     for name in used:
@@ -874,7 +927,8 @@ def score_hypotheses(
     if principal_point is not None:
         principal = np.asarray(check_array("principal_point", principal_point, (2,)), np.float64)
     results = [
-        _score_modality(images[name], missing, hypotheses, centroids, name, options, principal)
+        _score_modality(images[name], missing, hypotheses, centroids, occluders, name, options,
+                        principal)
         for name in used
     ]
     log_lik = sum(r[0] for r in results)

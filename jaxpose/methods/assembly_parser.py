@@ -14,9 +14,10 @@ settings (:class:`ParserSettings`).
 RANSAC table plane, foreground above it, left-most columns masked, pixel classes, SLIC voting
 and object proposals), then every state of the space is registered to the frame (eq. 7, all
 sub-parts of all hypotheses from all proposal centroids with 25 rotations by compiled programs,
-Hungarian assignment of sub-parts to segments) and scored by eq. 2: one row of the ``(T, S)``
-log-likelihood matrix log P(I_t, p*_t | s). **Decoding** (:func:`decode`): Viterbi max-sum
-(eq. 5) with beam pruning coefficient G (eq. 6) from the empty state.
+Hungarian assignment of sub-parts to segments, hands regions or the bare table) and scored by
+eq. 2: one row of the ``(T, S)`` log-likelihood matrix log P(I_t, p*_t | s). **Decoding**
+(:func:`decode`): Viterbi max-sum (eq. 5) with beam pruning coefficient G (eq. 6) from the empty
+state.
 
 **Granularity.** The paper annotates one keyframe per state and evaluates there (secs. 5.1.1,
 6.1); ``frames="keyframes"`` decodes the keyframe sequence, ``frames=None`` every frame. The
@@ -179,6 +180,8 @@ class Preprocessed(NamedTuple):
             elsewhere (the depth image of the registration).
         missing: ``(H, W)`` bool missing data: hand pixels and the masked left region.
         centroids: ``(K, 2)`` float32 proposal centroids ``(x, y)`` px (``K`` may be 0).
+        occluders: ``(J, 2)`` float32 centroids ``(x, y)`` px of the hands regions where a
+            sub-part may lie hidden (``J`` may be 0).
         segmentation: the :class:`~jaxpose.vision.segments.Segmentation` (for figures).
         timings: seconds spent in ``"plane"``, ``"classify"`` and ``"segment"``.
     """
@@ -187,6 +190,7 @@ class Preprocessed(NamedTuple):
     height: Float[np.ndarray, "H W"]
     missing: Bool[np.ndarray, "H W"]
     centroids: Float[np.ndarray, "K 2"]
+    occluders: Float[np.ndarray, "J 2"]
     segmentation: Segmentation
     timings: dict[str, float]
 
@@ -247,6 +251,7 @@ def preprocess_frame(
         height=np.where(on, np.nan_to_num(height), 0).astype(np.float32),
         missing=missing,
         centroids=seg.proposals.centroids,
+        occluders=seg.occluders.centroids,
         segmentation=seg,
         timings={"plane": t1 - t0, "classify": t2 - t1, "segment": t3 - t2},
     )
@@ -505,8 +510,9 @@ def score_modalities(
 
     Every scored state is registered to the frame (eq. 7, all sub-parts from all proposal
     centroids with ``settings.num_rotations`` rotations by compiled programs per modality,
-    Hungarian assignment of sub-parts to segments) and scored by eq. 2 (sec. 4.2.2), in RGB
-    and in depth separately; the combined RGB-D score is their sum (sec. 5.3.2).
+    Hungarian assignment of sub-parts to segments, hands regions or the bare table) and scored
+    by eq. 2 (sec. 4.2.2), in RGB and in depth separately; the combined RGB-D score is their
+    sum (sec. 5.3.2).
 
     Args:
         model: a trained :class:`AssemblyModel`.
@@ -569,6 +575,7 @@ def score_modalities(
                 num_rotations=model.settings.num_rotations,
                 coarse_to_fine=model.settings.coarse_to_fine,
                 principal_point=principal,
+                occluders=pre.occluders,
             )
             timings[base]["register"] += time.perf_counter() - t0
             log_lik[base][t, states] = scores.log_lik

@@ -14,6 +14,9 @@ the registration's translation (sec. 5.3.2). The size test is applied to the gro
 not to single superpixels: SLIC bounds every superpixel to about three times its nominal size,
 so only a group can be "obviously" too large. Hands-class pixels are never sent to the
 background by size: they are the missing data of the registration, however large the arm.
+Contiguous hands-class pixels are grouped as well (the same 8-connectivity); the groups of at
+least ``min_occluder_area`` pixels are the *occluders*, the places where a sub-part may lie
+hidden (``jaxpose.assembly.registration``, "Every sub-part is somewhere").
 
 Pixel coordinates: ``(x, y)`` = (column, row), as :meth:`PerspectiveCamera.project`. Host-side
 numpy and scikit-image; per frame, not compiled.
@@ -35,6 +38,7 @@ __all__ = [
     "DEFAULT_SUPERPIXEL_AREA",
     "DEFAULT_MAX_SEGMENT_AREA",
     "DEFAULT_MIN_SEGMENT_AREA",
+    "DEFAULT_MIN_OCCLUDER_AREA",
     "Proposals",
     "Segmentation",
     "vote_superpixels",
@@ -51,6 +55,9 @@ DEFAULT_MAX_SEGMENT_AREA = 5000
 
 DEFAULT_MIN_SEGMENT_AREA = 20
 """Smallest proposal (px): a tenth of a 2x2 brick's top; smaller regions are specks."""
+
+DEFAULT_MIN_OCCLUDER_AREA = 100
+"""Smallest occluder (px): half a 2x2 brick's top; a smaller hands region hides no sub-part."""
 
 
 class Proposals(NamedTuple):
@@ -76,12 +83,15 @@ class Segmentation(NamedTuple):
             voting and the size filter (hands are the registration's missing data).
         segments: ``(H, W)`` int32 proposal index 1..n, 0 elsewhere.
         proposals: :class:`Proposals` of segments 1..n.
+        occluders: :class:`Proposals` of the contiguous hands-class regions of at least
+            ``min_occluder_area`` px, largest first.
     """
 
     superpixels: Int[np.ndarray, "H W"]
     labels: Int[np.ndarray, "H W"]
     segments: Int[np.ndarray, "H W"]
     proposals: Proposals
+    occluders: Proposals
 
 
 def vote_superpixels(
@@ -121,6 +131,15 @@ def _proposals(segments: np.ndarray) -> Proposals:
     )
 
 
+def _occluders(labels: np.ndarray, min_area: int) -> Proposals:
+    """:class:`Proposals` of the hands-class groups of at least ``min_area`` px, largest first."""
+    groups = label(labels == HANDS, background=0, connectivity=2)
+    found = _proposals(groups)
+    order = np.argsort(-found.areas, kind="stable")
+    order = order[found.areas[order] >= max(min_area, 1)]
+    return Proposals(found.centroids[order], found.areas[order], found.bboxes[order])
+
+
 def segment_frame(
     rgb: ArrayLike,
     foreground: ArrayLike,
@@ -130,6 +149,7 @@ def segment_frame(
     compactness: float = 10.0,
     max_segment_area: int = DEFAULT_MAX_SEGMENT_AREA,
     min_segment_area: int = DEFAULT_MIN_SEGMENT_AREA,
+    min_occluder_area: int = DEFAULT_MIN_OCCLUDER_AREA,
 ) -> Segmentation:
     """Superpixels, voting, size filter and object proposals of one frame (sec. 5.2.2).
 
@@ -143,6 +163,7 @@ def segment_frame(
             superpixel_area`` seeds.
         compactness: SLIC compactness (CIELAB colour versus space; scikit-image's default).
         max_segment_area, min_segment_area: the size filter (px), ``min <= max``.
+        min_occluder_area: the smallest hands region kept as an occluder (px).
 
     Returns:
         :class:`Segmentation`; no proposals when nothing survives (an empty table).
@@ -157,6 +178,7 @@ def segment_frame(
     check_nonnegative("compactness", compactness)
     max_segment_area = check_int("max_segment_area", max_segment_area, minimum=1)
     min_segment_area = check_int("min_segment_area", min_segment_area, minimum=0)
+    min_occluder_area = check_int("min_occluder_area", min_occluder_area, minimum=0)
     if min_segment_area > max_segment_area:
         raise ValueError(
             f"min_segment_area: expected <= max_segment_area = {max_segment_area}, "
@@ -185,4 +207,5 @@ def segment_frame(
     new_index = np.zeros(areas.shape, np.int32)
     new_index[keep] = np.arange(1, np.count_nonzero(keep) + 1)
     segments = new_index[groups]
-    return Segmentation(superpixels, labels, segments, _proposals(segments))
+    return Segmentation(superpixels, labels, segments, _proposals(segments),
+                        _occluders(labels, min_occluder_area))  # fmt: skip

@@ -181,10 +181,58 @@ def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
     n = rgb.size
     empty = -0.5 * np.sum(rgb**2) - 0.5 * n * np.log(2 * np.pi)
     assert by_rgb.log_lik[2] == pytest.approx(empty, rel=1e-6)
-    # no segment at all: nothing is registered, every hypothesis is the empty scene
+    # no segment at all: every sub-part lies on the bare table and pays its template energy
     none = reg.score_hypotheses(hyps, np.zeros((0, 2)), missing, modality="rgb", **kw)
-    np.testing.assert_allclose(none.log_lik, empty, rtol=1e-6)
+    for h, hyp in enumerate(hyps):
+        energy = sum(float(np.sum(np.asarray(_template(b)) ** 2)) for b in hyp)
+        assert none.log_lik[h] == pytest.approx(empty - 0.5 * energy, rel=1e-6)
     assert none.segments[0].tolist() == [-1] and np.isnan(none.poses[0]).all()
+
+
+def _template(boxes):
+    return reg.render_parts([boxes], reg.grid_size_px(boxes), "rgb")[0]
+
+
+def test_placements_are_the_best_of_every_distinct_choice():
+    """Each sub-part on a distinct segment, a distinct occluder (gain capped at 0) or the bare
+    table (minus its energy): the assignment against enumerating every choice."""
+    rng = np.random.default_rng(3)
+    for count, segments, occluders in [(1, 0, 0), (2, 1, 0), (3, 1, 1), (3, 2, 2), (2, 3, 1)]:
+        for _ in range(5):
+            gain = rng.normal(0.0, 5.0, (count, segments + occluders))
+            energy = rng.uniform(1.0, 10.0, count)
+            columns, total = reg._placements(gain, energy, segments)
+            capped = np.concatenate([gain[:, :segments], np.minimum(gain[:, segments:], 0)], 1)
+            best = -np.inf
+            for choice in itertools.product(range(-1, segments + occluders), repeat=count):
+                used = [c for c in choice if c >= 0]
+                if len(used) == len(set(used)):
+                    value = sum(capped[i, c] if c >= 0 else -energy[i]
+                                for i, c in enumerate(choice))  # fmt: skip
+                    best = max(best, value)
+            assert total == pytest.approx(best, abs=1e-9)
+            value = sum(capped[i, c] if c >= 0 else -energy[i] for i, c in enumerate(columns))
+            assert value == pytest.approx(total, abs=1e-9)
+
+
+def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
+    """A hypothesis with a sub-part that the frame does not show: on the bare table it costs its
+    whole template energy (eq. 2); under an occluder large enough to cover it, nothing."""
+    rgb, _, missing, centroid = _frame()
+    single = boxes_from_layout({1: P(0.0, 0.0, 0.0, 0)})  # a lone green 2x2, not in the frame
+    hyps = [[boxes_from_layout(PART)], [boxes_from_layout(PART), single]]
+    kw = {"rgb": rgb, "num_rotations": R}
+    shown = reg.score_hypotheses(hyps, centroid, missing, **kw)
+    energy = float(np.sum(np.asarray(_template(single)) ** 2))
+    assert shown.log_lik[1] - shown.log_lik[0] == pytest.approx(-0.5 * energy, rel=1e-6)
+    assert shown.segments[1].tolist() == [0, -1] and np.isnan(shown.poses[1][1]).all()
+    hand = missing.copy()
+    hand[2:34, 66:96] = True  # a hand away from the blocks, larger than the 2x2's top
+    occluder = np.array([[80.5, 17.5]])
+    hidden = reg.score_hypotheses(hyps, centroid, hand, occluders=occluder, **kw)
+    assert hidden.segments[1].tolist() == [0, 1]
+    gap = hidden.log_lik[1] - hidden.log_lik[0]
+    assert -1e-3 * energy <= gap <= 0.0
 
 
 def test_scorer_equals_registering_each_hypothesis_on_its_own():
@@ -264,5 +312,8 @@ def test_bad_input_is_rejected(templates):
         )
     with pytest.raises(ValueError, match="hypotheses"):
         reg.score_hypotheses([["not boxes"]], centroid, missing, rgb=rgb)
+    with pytest.raises(ValueError, match="occluders"):
+        reg.score_hypotheses([[boxes_from_layout(PART)]], centroid, missing, rgb=rgb,
+                             occluders=np.zeros((2, 3)))  # fmt: skip
     with pytest.raises(ValueError, match="cost"):
         reg.assign(np.array([[1.0, np.inf]]))

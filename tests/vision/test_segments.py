@@ -4,6 +4,7 @@ run through the whole pre-processing chain: plane fit, foreground, left mask, pi
 import numpy as np
 import pytest
 from skimage import color, data, draw
+from skimage.measure import label
 
 from jaxpose.vision.pixel_classifier import (
     BACKGROUND,
@@ -129,6 +130,16 @@ def test_partly_occluded_block_keeps_its_visible_part():
     np.testing.assert_allclose(seg.proposals.centroids[i], centroid, atol=1.5)
     assert abs(seg.proposals.areas[i] - visible.sum()) <= 0.1 * visible.sum()
     assert np.mean(seg.labels[hand] == HANDS) > 0.95 and not np.any(seg.segments[hand])
+    # the hand is the one occluder: its hands-class pixels, grouped (scikit-image's labelling)
+    groups = label(seg.labels == HANDS, connectivity=2)
+    areas = np.bincount(groups.ravel())[1:]
+    assert seg.occluders.areas.tolist() == sorted(areas[areas >= 100].tolist(), reverse=True)
+    rows, cols = np.nonzero(groups == 1 + int(np.argmax(areas)))
+    np.testing.assert_allclose(seg.occluders.centroids[0], [cols.mean(), rows.mean()], atol=1e-4)
+    assert abs(seg.occluders.areas[0] - hand.sum()) <= 0.1 * hand.sum()
+    # a threshold above its area leaves no occluder
+    high, _ = _preprocess(rgb, depth, min_occluder_area=10 * int(hand.sum()))
+    assert high.occluders.centroids.shape == (0, 2)
 
 
 def test_size_threshold_is_what_removes_the_sleeve():
