@@ -630,7 +630,7 @@ class ParseResult(NamedTuple):
             log p(I_1:T, s_1:T); ``-inf`` if no path is possible.
         visited_fraction: mean share of the states in the hypothesis sets (Fig. 8).
         poses: per parsed frame, ``(C, 3)`` registered ``(theta, tx, ty)`` of the sub-parts of
-            the decoded state (``layout`` order; NaN where unassigned), for overlays.
+            the decoded state (``layout`` order; NaN on the bare table), for overlays.
         timings: seconds per stage, ``"plane"``, ``"classify"``, ``"segment"``,
             ``"register"``, ``"decode"``.
     """
@@ -725,7 +725,7 @@ def overlay(
         frame_rgb: ``(H, W, 3)`` uint8 frame.
         state: the state whose sub-parts were registered.
         poses: ``(C, 3)`` ``(theta, tx, ty)`` per sub-part (``layout`` order); rows with NaN
-            (unassigned sub-parts) are not drawn.
+            (sub-parts on the bare table) are not drawn.
         opacity: template opacity in [0, 1].
 
     Returns:
@@ -818,7 +818,7 @@ def parse_video_folder(
         ``{"video", "modality", "prune", "granularity", "n_states", "log_score",
         "visited_fraction", "frames", "path", "sequence": [{"state", "first_frame",
         "last_frame", "edges": edges_with_poses(state)}, ...], "poses", "timings"[,
-        "overlays"]}``; ``poses`` per parsed frame, ``null`` for unassigned sub-parts.
+        "overlays"]}``; ``poses`` per parsed frame, ``null`` for sub-parts on the bare table.
 
     Raises:
         ValueError / FileNotFoundError: bad folders or arguments, before anything is written.
