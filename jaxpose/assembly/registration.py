@@ -809,16 +809,12 @@ def _placements(gain, energy, num_segments):
         and the summed gain, from the Hungarian assignment over the segments, the occluders
         (gain capped at 0) and one table place per sub-part.
     """
-    count = len(energy)
     placed = np.concatenate([gain[:, :num_segments], np.minimum(gain[:, num_segments:], 0.0)], 1)
-    # a sub-part may lie on its own table place only: any other is worse than every placement
-    never = 1.0 + 2.0 * (np.abs(placed).sum() + energy.sum())
-    table = np.full((count, count), -never)
-    np.fill_diagonal(table, -energy)
-    options = np.concatenate([placed, table], 1)
+    # measured from the table (gain + energy), every table place is worth 0 to every sub-part
+    options = np.concatenate([placed + energy[:, None], np.zeros((len(energy), len(energy)))], 1)
     rows, cols = assign(-options)
     column = np.where(cols < placed.shape[1], cols, -1)
-    return column[np.argsort(rows)], float(options[rows, cols].sum())
+    return column[np.argsort(rows)], float(options[rows, cols].sum() - energy.sum())
 
 
 def _score_modality(image, missing, hypotheses, centroids, occluders, modality, options,
@@ -844,9 +840,9 @@ def _score_modality(image, missing, hypotheses, centroids, occluders, modality, 
     starts = np.concatenate([np.asarray(centroids, np.float64).reshape(-1, 2),
                              np.asarray(occluders, np.float64).reshape(-1, 2)])  # fmt: skip
     if parts:
-        registered = _register_distinct(image, missing, parts, starts, modality, options,
-                                        principal)  # fmt: skip
-        gain_all, pose_all, energy_all = registered
+        gain_all, pose_all, energy_all = _register_distinct(
+            image, missing, parts, starts, modality, options, principal
+        )
     log_lik, segments, poses = [], [], []
     for rows_of in which:
         seg, total = np.full(len(rows_of), -1), 0.0
