@@ -84,18 +84,20 @@ def hypotheses(quick: bool) -> list[list[dict]]:
 
 
 def numpy_residual(params, image, present, template, offsets):
-    """:func:`jaxpose.assembly.registration.warp_residuals` in numpy / scipy.ndimage (float64)."""
+    """:func:`jaxpose.assembly.registration.warp_residuals` in numpy / scipy.ndimage (float64):
+    an independent bilinear sampler; outside the image, the bare table (value 0, full weight)."""
     cos, sin = np.cos(params[0]), np.sin(params[0])
     x = cos * offsets[:, 0] - sin * offsets[:, 1] + params[1]
     y = sin * offsets[:, 0] + cos * offsets[:, 1] + params[2]
     h, w = present.shape
-    valid = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+    inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
 
     def sample(channel):
         return ndimage.map_coordinates(channel, [y, x], order=1, mode="nearest")
 
-    weight = np.where(valid, sample(present), 0.0)
+    weight = np.where(inside, sample(present), 1.0)
     values = np.stack([sample(image[..., c]) for c in range(image.shape[-1])], -1)
+    values = np.where(inside[:, None], values, 0.0)
     return (weight[:, None] * (values - template)).ravel()
 
 

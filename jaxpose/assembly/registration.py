@@ -10,10 +10,14 @@ the template pixel at offset ``u`` from the grid centre lands on image pixel
 
 with ``I`` sampled bilinearly (``jaxpose.kernels.bilinear``) and ``w(x)`` the bilinearly
 sampled indicator of *present* pixels: pixels classified as hands are missing data (sec.
-5.3.2), as are samples outside the image (``w = 0``). The pre-processed image is zero on the
-background (sec. 5.2), as is the template around the blocks, so block pixels of the image that
-the template leaves uncovered count against it. RGB is in [0, 1]; depth is the height above the
-table in mm (0 on the background).
+5.3.2). The pre-processed image is zero on the background (sec. 5.2), as is the template around
+the blocks, so block pixels of the image that the template leaves uncovered count against it.
+Samples outside the image are bare table (``I = 0``, ``w = 1``): the overhead camera frames the
+work surface (sec. 5.1.1), so an assembly lies in view, and a template slid off the image pays
+for its blocks there as on the empty table. (With those samples missing instead, a sub-part
+that the frame does not show could hide off the image for free: on the child set a removed
+two-block sub-part was kept, parked past the top edge.) RGB is in [0, 1]; depth is the height
+above the table in mm (0 on the background).
 
 **Starts and batching (sec. 5.3.2).** Every template is registered from every segment
 centroid with 25 rotations uniformly spaced on the circle; every (template, segment) pair is an
@@ -73,7 +77,7 @@ together by the assignment maximising ``sum_c G_c`` (Hungarian algorithm, sec. 5
 * an *occluder*, a region classified as hands (missing data, sec. 5.3.2), registered from its
   centroid with the gain capped at 0: a sub-part hidden under a hand explains none of the
   visible pixels (those belong to the sub-parts on the segments), and pays for the part of its
-  template that sticks out onto the table;
+  template that sticks out onto the table or off the image;
 * the bare table, its own place for every sub-part: ``G_c = -sum T_c^2``, the template drawn on
   the empty background.
 
@@ -288,14 +292,15 @@ def registration_starts(
 
 
 def _sample(pose, image, present, offsets):
-    """Image values ``(S2, C)`` and present weights ``(S2,)`` at ``R(theta) u + tau``."""
+    """Image values ``(S2, C)`` and present weights ``(S2,)`` at ``R(theta) u + tau``; outside
+    the image, the bare table (value 0, present: module docstring)."""
     cos, sin = jnp.cos(pose[0]), jnp.sin(pose[0])
     x = cos * offsets[:, 0] - sin * offsets[:, 1] + pose[1]
     y = sin * offsets[:, 0] + cos * offsets[:, 1] + pose[2]
     coords = jnp.stack([x, y], -1)
-    values, valid = bilinear_sample(image, coords)
+    values, inside = bilinear_sample(image, coords)
     weight, _ = bilinear_sample(present, coords)
-    return values, jnp.where(valid, weight, 0.0)
+    return jnp.where(inside[:, None], values, 0.0), jnp.where(inside, weight, 1.0)
 
 
 def warp_residuals(pose: Float[Array, 3], args: tuple) -> Float[Array, " S2C"]:

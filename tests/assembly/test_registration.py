@@ -4,10 +4,10 @@ import itertools
 
 import numpy as np
 import pytest
-from scipy import ndimage
 from scipy.optimize import least_squares, linear_sum_assignment
 
 import jaxpose.assembly.registration as reg
+from benchmarks.assembly.registration import numpy_residual
 from jaxpose.assembly.state import BlockPlacement
 from jaxpose.render import boxes_from_layout
 from jaxpose.synth.top_faces import draw_top_faces
@@ -20,23 +20,6 @@ TRUE_POSE = np.array([2.3, 47.4, 35.8])  # > 90 degrees
 # Eight rotation starts (not the paper's 25, which the benchmark uses): the count is not what these
 # tests check, and with one count they share their compiled programs.
 R = 8
-
-
-def numpy_residual(params, image, present, template, offsets):
-    """Eq. 7's residual in float64 numpy: scipy.ndimage's bilinear sampling (an independent
-    sampler), zero weight outside the image."""
-    cos, sin = np.cos(params[0]), np.sin(params[0])
-    x = cos * offsets[:, 0] - sin * offsets[:, 1] + params[1]
-    y = sin * offsets[:, 0] + cos * offsets[:, 1] + params[2]
-    h, w = present.shape
-    inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
-
-    def sample(channel):
-        return ndimage.map_coordinates(channel, [y, x], order=1, mode="nearest")
-
-    weight = np.where(inside, sample(present), 0.0)
-    values = np.stack([sample(image[..., c]) for c in range(image.shape[-1])], -1)
-    return (weight[:, None] * (values - template)).ravel()
 
 
 def _frame(pose=TRUE_POSE, seed=0, occluder=False):
@@ -233,6 +216,34 @@ def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
     assert hidden.segments[1].tolist() == [0, 1]
     gap = hidden.log_lik[1] - hidden.log_lik[0]
     assert -1e-3 * energy <= gap <= 0.0
+
+
+def test_a_template_off_the_image_pays_as_on_the_bare_table():
+    """Past the border the image is bare table: a template registered from a start off the
+    image (where the residual is flat) keeps its pose and removes minus its whole energy."""
+    rgb, _, missing, _ = _frame()
+    template = _template(boxes_from_layout(PART))
+    far = np.array([[-200.0, 300.0]])
+    result = reg.register(rgb, missing, template[None], far, num_rotations=R)
+    energy = float(np.sum(np.asarray(template, np.float64) ** 2))
+    gain = float(result.sse_zero[0, 0] - result.sse[0, 0])
+    assert gain == pytest.approx(-energy, rel=1e-5)
+    np.testing.assert_allclose(np.asarray(result.pose[0, 0, 1:]), far[0], atol=1e-3)
+
+
+def test_a_sub_part_cannot_hide_off_the_image_beside_a_hand():
+    """An occluder at the top border too thin to cover the sub-part: sliding the template past
+    the border no longer hides it, so the extra sub-part pays most of its energy."""
+    rgb, _, missing, centroid = _frame()
+    single = boxes_from_layout({1: P(0.0, 0.0, 0.0, 0)})
+    hyps = [[boxes_from_layout(PART)], [boxes_from_layout(PART), single]]
+    hand = missing.copy()
+    hand[0:4, 60:96] = True  # a hand reaching in from the top edge, 4 rows deep
+    scores = reg.score_hypotheses(hyps, centroid, hand, occluders=np.array([[78.0, 1.5]]),
+                                  rgb=rgb, num_rotations=R)  # fmt: skip
+    energy = float(np.sum(np.asarray(_template(single), np.float64) ** 2))
+    gap = scores.log_lik[1] - scores.log_lik[0]
+    assert -0.5 * energy - 1e-6 * energy <= gap <= -0.25 * energy
 
 
 def test_scorer_equals_registering_each_hypothesis_on_its_own():
