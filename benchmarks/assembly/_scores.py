@@ -3,16 +3,20 @@
 Scoring every keyframe of the full sets takes hours on 2 CPU cores, so each video's
 ``score_modalities`` result is written (atomically) under
 ``cache_root()/scores/<code>/<model>/<set>/<video>.pkl`` as soon as it is computed, and read back
-by a later run. The key is exact: ``<code>`` hashes the sources of ``jaxpose`` and ``kernels``
-(any change to them scores afresh) and ``<model>`` the pickled :class:`AssemblyModel` (state
-space, transitions, classifier, settings); the video folder is part of the set's cache,
-which is a deterministic function of its name (``_videos.py``).
+by a later run. The key is exact: ``<code>`` hashes the sources of the scorer,
+:mod:`jaxpose.methods.assembly_parser` and every ``jaxpose`` module it imports, transitively
+(any change to them scores afresh; an edit elsewhere, e.g. to the metrics or the body models,
+keeps the scores of hours of registration), and ``<model>`` the pickled
+:class:`AssemblyModel` (state space, transitions, classifier, settings); the video folder is
+part of the set's cache, which is a deterministic function of its name (``_videos.py``).
 """
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
+import importlib.util
 import pickle
 from pathlib import Path
 
@@ -23,15 +27,56 @@ from jaxpose.methods.assembly_parser import AssemblyModel, VideoScores, score_mo
 _SOURCES = Path(__file__).resolve().parents[2]
 
 
+def _imported_names(tree: ast.Module) -> set[str]:
+    """The ``jaxpose`` names of every import statement in ``tree`` (at any depth: imports inside
+    functions count), with the parent packages that importing them runs."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            # ``from package import submodule`` imports the submodule too
+            found = [node.module, *(f"{node.module}.{alias.name}" for alias in node.names)]
+        else:
+            continue
+        for name in found:
+            parts = name.split(".")
+            if parts[0] == "jaxpose":
+                names.update(".".join(parts[:i]) for i in range(1, len(parts) + 1))
+    return names
+
+
+def scorer_sources(root: str = "jaxpose.methods.assembly_parser") -> list[Path]:
+    """The source files of ``root`` and of every ``jaxpose`` module it imports, transitively
+    (read from the import statements, so modules imported lazily are included), sorted."""
+    parts = root.split(".")
+    files, todo, seen = set(), [".".join(parts[:i]) for i in range(1, len(parts) + 1)], set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        try:
+            spec = importlib.util.find_spec(name)
+        except ModuleNotFoundError:  # ``from module import function``: not a module
+            continue
+        if spec is None or not (spec.origin or "").endswith(".py"):
+            continue
+        path = Path(spec.origin).resolve()
+        files.add(path)
+        todo.extend(_imported_names(ast.parse(path.read_bytes())))
+    return sorted(files)
+
+
 @functools.cache
 def code_fingerprint() -> str:
-    """12 hex digits of the SHA-256 of every ``.py`` file under ``jaxpose/`` and ``kernels/``,
-    computed once per process (the code it imported, even if the files change later)."""
+    """12 hex digits of the SHA-256 of the scorer's sources (:func:`scorer_sources`, each with
+    its path under the repository), computed once per process (the code it imported, even if
+    the files change later)."""
     digest = hashlib.sha256()
-    for package in ("jaxpose", "kernels"):
-        for path in sorted((_SOURCES / package).rglob("*.py")):
-            digest.update(str(path.relative_to(_SOURCES)).encode())
-            digest.update(path.read_bytes())
+    for path in scorer_sources():
+        digest.update(str(path.relative_to(_SOURCES)).encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
 
 

@@ -50,3 +50,24 @@ def test_another_model_gets_another_entry(tiny):
     assert _scores.model_fingerprint(model) == _scores.model_fingerprint(model)
     assert _scores.model_fingerprint(other) != _scores.model_fingerprint(model)
     assert len(_scores.code_fingerprint()) == 12
+
+
+def test_the_code_key_covers_every_module_the_scorer_imports():
+    """The static import graph holds every ``jaxpose`` module that importing the parser loads
+    (in a fresh interpreter) and leaves out modules the scores cannot depend on."""
+    import subprocess
+    import sys
+
+    listing = (
+        "import sys, jaxpose.methods.assembly_parser\n"
+        "for name, m in sorted(sys.modules.items()):\n"
+        "    if name.split('.')[0] == 'jaxpose' and getattr(m, '__file__', None):\n"
+        "        print(m.__file__)\n"
+    )
+    loaded = subprocess.run([sys.executable, "-c", listing], capture_output=True, text=True,
+                            check=True).stdout.split()  # fmt: skip
+    sources = {str(p) for p in _scores.scorer_sources()}
+    assert loaded and {str(_scores.Path(f).resolve()) for f in loaded} <= sources
+    names = {str(p.relative_to(_scores._SOURCES)) for p in _scores.scorer_sources()}
+    assert {"jaxpose/assembly/registration.py", "kernels/bilinear.py"} <= names
+    assert not any(n.startswith(("jaxpose/eval/", "jaxpose/body/", "benchmarks/")) for n in names)
