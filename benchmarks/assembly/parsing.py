@@ -27,7 +27,8 @@ Protocol (sec. 6.1):
   mean share of the state space in the hypothesis sets (``visited_frac``).
 
 Every keyframe's states are registered once per modality (``settings.coarse_to_fine``, the
-default coarse-to-fine search of ``jaxpose.assembly.registration``), over the union state space
+default coarse-to-fine search of ``jaxpose.assembly.registration``, with the parallax of the
+height layers of multi-level sub-parts unless ``--no-parallax``), over the union state space
 (the full child set's), and each fold decodes the columns of its own states: a state's score does
 not depend on the rest of the space (eq. 2 with the Hungarian assignment per hypothesis). Only
 states reachable from the empty state are registered (``reachable_only``), which does not change
@@ -104,14 +105,15 @@ def run(
     quick: bool = False,
     kinds: tuple[str, ...] = ("controlled", "child"),
     limit: int | None = None,
-    parallax: bool = False,
+    parallax: bool = True,
 ) -> dict:
     """Tables 1-2 and the Fig. 8 sweep (module docstring).
 
     ``kinds`` selects the tables; ``limit`` decodes and scores only the first ``limit`` videos
     of each (a partial table, e.g. from the videos already in the score cache; training is
-    unchanged). The full protocol is ``limit=None``. ``parallax`` registers multi-level
-    sub-parts with the parallax of their layers (``ParserSettings.parallax``).
+    unchanged). The full protocol is ``limit=None``. ``parallax`` (default) registers
+    multi-level sub-parts with the parallax of their layers (``ParserSettings.parallax``, an
+    extension of eq. 7); ``False`` is eq. 7's single rigid motion as the paper.
     """
     if limit is not None and (not isinstance(limit, int) or limit < 1):
         raise ValueError(f"limit: expected a positive int or None, got {limit!r}")
@@ -211,8 +213,10 @@ if __name__ == "__main__":
     cli.add_argument("--limit", type=int, help="decode only the first LIMIT videos of each kind")
     cli.add_argument(
         "--parallax",
-        action="store_true",
-        help="move the layers of multi-level sub-parts by their parallax",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="move the layers of multi-level sub-parts by their parallax (default; "
+        "--no-parallax: eq. 7's single rigid motion, as the paper)",
     )
     cli.add_argument("--json", help="write the result here")
     options = cli.parse_args()
