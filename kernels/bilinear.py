@@ -8,8 +8,8 @@ blend of the four surrounding pixels, so ``bilinear_sample(image, coords)`` agre
 Samples outside the grid of centres (``x < 0``, ``x > W - 1``, ``y < 0`` or ``y > H - 1``) take
 the value of the nearest border point (the coordinate is clamped, scipy's ``mode="nearest"``),
 so values stay finite and continuous, and the returned ``valid`` mask marks them ``False`` for
-callers that prefer to leave them out (e.g. missing data in template registration, paper 003
-section 5.3.2). Along a clamped axis the derivative with respect to the coordinate is zero.
+callers that treat them otherwise (template registration, paper 003 eq. 7, takes them as bare
+table). Along a clamped axis the derivative with respect to the coordinate is zero.
 
 Used by template registration (paper 003 eq. 7: ``I(R x + tau)`` for template pixels ``x``).
 """
