@@ -27,6 +27,12 @@ from jaxpose.methods.assembly_parser import AssemblyModel, VideoScores, score_mo
 _SOURCES = Path(__file__).resolve().parents[2]
 
 
+def _with_parents(name: str) -> list[str]:
+    """``name`` and the packages above it (importing a module runs their ``__init__``)."""
+    parts = name.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
+
+
 def _imported_names(tree: ast.Module) -> set[str]:
     """The ``jaxpose`` names of every import statement in ``tree`` (at any depth: imports inside
     functions count), with the parent packages that importing them runs."""
@@ -40,17 +46,15 @@ def _imported_names(tree: ast.Module) -> set[str]:
         else:
             continue
         for name in found:
-            parts = name.split(".")
-            if parts[0] == "jaxpose":
-                names.update(".".join(parts[:i]) for i in range(1, len(parts) + 1))
+            if name.split(".")[0] == "jaxpose":
+                names.update(_with_parents(name))
     return names
 
 
 def scorer_sources(root: str = "jaxpose.methods.assembly_parser") -> list[Path]:
     """The source files of ``root`` and of every ``jaxpose`` module it imports, transitively
     (read from the import statements, so modules imported lazily are included), sorted."""
-    parts = root.split(".")
-    files, todo, seen = set(), [".".join(parts[:i]) for i in range(1, len(parts) + 1)], set()
+    files, todo, seen = set(), _with_parents(root), set()
     while todo:
         name = todo.pop()
         if name in seen:
