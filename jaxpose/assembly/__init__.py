@@ -13,6 +13,8 @@ Submodules:
                  the transition model of sec. 5.3.2 and the six ``TARGET_MODELS`` with their
                  building orders.
     registration template registration (eq. 7, sec. 5.3.2) and hypothesis scores (eq. 2).
+    placement    where a hypothesis' sub-parts lie: the Hungarian assignment of sec. 5.3.2
+                 without collisions between sub-parts, occluder gains on demand.
     parallax     height layers of multi-level sub-parts moved by their own parallax about the
                  principal point (an opt-in extension of eq. 7).
 """

@@ -70,26 +70,21 @@ two modalities' log-probabilities, each registered separately (sec. 5.3.2).
 
 **Every sub-part is somewhere.** Eq. 2 renders the template of the *whole* state, so each
 sub-part has a pose in the image, and the placements of a hypothesis' sub-parts are chosen
-together by the assignment maximising ``sum_c G_c`` (Hungarian algorithm, sec. 5.3.2,
-:func:`assign`) over three kinds of place, each taken by at most one sub-part:
-
-* a segment classified as blocks, registered from its centroid (the gain above);
-* an *occluder*, a region classified as hands (missing data, sec. 5.3.2), registered from its
-  centroid with the gain capped at 0: a sub-part hidden under a hand explains none of the
-  visible pixels (those belong to the sub-parts on the segments), and pays for the part of its
-  template that sticks out onto the table or off the image;
-* the bare table, its own place for every sub-part: ``G_c = -sum T_c^2``, the template drawn on
-  the empty background.
-
-So a state cannot claim a sub-part that the frame shows nowhere for free: with more sub-parts
-than segments, the extra ones must fit under the hands or pay their whole template energy (the
-empty table is present data). Without the third kind, a hypothesis with an extra sub-part
-would tie with the state that lacks it, and the transition prior alone would choose.
+together (:func:`jaxpose.assembly.placement.best_placement`, the Hungarian assignment of sec.
+5.3.2 without collisions between sub-parts) over a segment classified as blocks (registered
+from its centroid), an *occluder* (a region classified as hands, registered from its centroid,
+the gain capped at 0: a hidden sub-part explains no visible pixel, and pays for the part of its
+template that sticks out onto the table or off the image) or the bare table (``G_c = -sum
+T_c^2``, the template on the empty background). So a state cannot claim a sub-part that the
+frame shows nowhere for free, nor explain a frame's pixels twice: with more sub-parts than
+segments, the extra ones must fit under the hands or pay their whole template energy (the empty
+table is present data). Each distinct sub-part is registered from every segment centroid, and
+from an occluder's only when a placement needs it (the cap bounds it before).
 
 Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``PARALLAX_PASSES``,
 ``SOLVER_OPTIONS``, ``COARSE_TO_FINE_OPTIONS``, ``template_size_px``, ``GRID_LADDER``,
 ``grid_size_px``, ``render_parts``, ``template_offsets``, ``registration_starts``,
-``warp_residuals``, ``layered_residuals``, ``Registration``, ``register``, ``assign``,
+``warp_residuals``, ``layered_residuals``, ``Registration``, ``register``,
 ``HypothesisScores``, ``score_hypotheses``.
 """
 
@@ -115,6 +110,7 @@ from jaxpose.assembly.parallax import (
     parallax_model,
     render_layers,
 )
+from jaxpose.assembly.placement import best_placement
 from jaxpose.core.lsq import EarlyExit, multistart_least_squares
 from jaxpose.kernels.bilinear import bilinear_sample
 from jaxpose.render.templates import (
@@ -142,7 +138,6 @@ __all__ = [
     "layered_residuals",
     "Registration",
     "register",
-    "assign",
     "HypothesisScores",
     "score_hypotheses",
 ]
@@ -545,18 +540,20 @@ def _pad_problems(templates, starts, parallax, num_t: int, num_k: int):
     return templates, starts, parallax
 
 
-def _register_all(image, present, templates, offsets, starts, coarse_to_fine, parallax,
-                  principal, threads) -> Registration:  # fmt: skip
-    """Every template (T) x segment (K) problem, R starts each.
+def _register_all(image, present, templates, offsets, starts, problems, coarse_to_fine,
+                  parallax, principal, threads) -> Registration:  # fmt: skip
+    """The template (T) x segment (K) problems ``problems`` (flat indices ``t K + k``), R
+    starts each; the other pairs of the result are NaN (poses, SSEs) with 0 steps.
 
     One call solves them one after the other, with the template and segment counts padded to
-    powers of two (:func:`_capacity`), so frames of similar counts share the programs. With
-    ``threads > 1`` and concrete inputs each problem is a call of its own on the one template
-    and the one segment it needs (``T = K = 1``: one program for every count, fewer programs
-    to compile and keep loaded), and the calls run on host threads, each thread taking the next
-    problem when its last one is done (``jaxpose._threads.map_calls``)."""
+    powers of two (:func:`_capacity`) and the problem list to their product, so frames of
+    similar counts share the programs. With ``threads > 1`` and concrete inputs each problem
+    is a call of its own on the one template and the one segment it needs (``T = K = 1``: one
+    program for every count, fewer programs to compile and keep loaded), and the calls run on
+    host threads, each thread taking the next problem when its last one is done
+    (``jaxpose._threads.map_calls``)."""
     num_t, num_k = templates.shape[0], starts.shape[0]
-    count = num_t * num_k
+    count = len(problems)
     inputs = (image, present, templates, starts, *jax.tree.leaves(parallax), principal)
     if threads > 1 and count > 1 and all(is_concrete(x) for x in inputs):
         # pad the layers once; each call then takes host slices of its template and segment
@@ -565,23 +562,27 @@ def _register_all(image, present, templates, offsets, starts, coarse_to_fine, pa
         first = np.zeros(1, np.int32)
 
         def solve_one(p: int) -> tuple[Array, ...]:
-            t, k = divmod(p, num_k)
+            t, k = divmod(int(p), num_k)
             cut = jax.tree.map(lambda a: a[t : t + 1], host_parallax)
             return _register_pairs(image, present, host_templates[t : t + 1], offsets,
                                    host_starts[k : k + 1], first, first, 1, coarse_to_fine, cut,
                                    principal)  # fmt: skip
 
-        rows = map_calls(solve_one, range(count), threads)
+        rows = map_calls(solve_one, problems, threads)
         out = [np.concatenate([np.asarray(r[i]) for r in rows]) for i in range(len(rows[0]))]
     else:
         cap_t, cap_k = _capacity(num_t), _capacity(num_k)
         padded = _pad_problems(templates, starts, parallax, cap_t, cap_k)
-        template_of, start_of = np.divmod(np.arange(cap_t * cap_k), num_k)
+        index = np.full(cap_t * cap_k, problems[-1] if count else 0)  # padding rows: not run
+        index[:count] = problems
+        template_of, start_of = np.divmod(index, num_k)
         out = _register_pairs(image, present, padded[0], offsets, padded[1],
-                              np.minimum(template_of, cap_t - 1).astype(np.int32),
-                              start_of.astype(np.int32), count, coarse_to_fine, padded[2],
-                              principal)  # fmt: skip
+                              template_of.astype(np.int32), start_of.astype(np.int32), count,
+                              coarse_to_fine, padded[2], principal)  # fmt: skip
         out = [field[:count] for field in out]
+    if count < num_t * num_k:  # the pairs not solved: NaN poses and SSEs, no steps
+        out = [jnp.full((num_t * num_k, *f.shape[1:]), fill, f.dtype).at[problems].set(f)
+               for f, fill in zip(out, (np.nan, np.nan, np.nan, 0, 0), strict=True)]  # fmt: skip
     shapes = ((num_t, num_k, 3), (num_t, num_k), (num_t, num_k), (num_t, num_k, -1),
               (num_t, num_k, -1))  # fmt: skip
     return Registration(*(jnp.asarray(f).reshape(s) for f, s in zip(out, shapes, strict=True)))
@@ -609,6 +610,7 @@ def register(
     parallax: ParallaxLayers | None = None,
     principal_point: Any = None,
     threads: int | None = None,
+    pairs: Any = None,
 ) -> Registration:
     """Register every template from every segment centroid (eq. 7, sec. 5.3.2), compiled.
 
@@ -637,6 +639,9 @@ def register(
             problems, 25 starts, 2 cores, 2026-12-21, several runs): every start at full
             resolution 3.3-4.2 s against 3.95-5.8 s in one call (1.1-1.45x), coarse to fine
             0.37-0.41 s against 0.57-0.67 s.
+        pairs: ``(T, K)`` bool (concrete), the (template, centroid) pairs to register;
+            ``None``: all of them. The other pairs are not solved: NaN poses and SSEs, 0 steps.
+            A pair's result does not depend on which other pairs are solved.
 
     Returns:
         A :class:`Registration`. Two compiled programs, the coarse level's (keyed by the
@@ -650,8 +655,8 @@ def register(
         ValueError: naming the argument, on wrong shapes, NaN/inf, a non-bool ``missing``,
             non-square or channel-mismatched templates, an odd template side with
             ``coarse_to_fine``, ``num_rotations < 1``, ``parallax`` / ``principal_point``
-            missing one another or not matching the templates, or ``threads`` not a positive
-            integer.
+            missing one another or not matching the templates, ``threads`` not a positive
+            integer, or ``pairs`` not a concrete ``(T, K)`` bool array.
     """
     image, present = _check_image(image, missing)
     dims = {"C": image.shape[2]}
@@ -672,64 +677,18 @@ def register(
         )
     threads = available_cores() if threads is None else check_int("threads", threads, minimum=1)
     starts = registration_starts(centroids, num_rotations)
+    if pairs is None:
+        problems = np.arange(templates.shape[0] * starts.shape[0])
+    else:
+        shape = (templates.shape[0], starts.shape[0])
+        mask = host_values(check_array("pairs", pairs, shape, dtype="bool", allow_empty=True))
+        if mask is None:
+            raise ValueError("pairs: expected concrete values (the problem list is static)")
+        problems = np.flatnonzero(mask)
     offsets = template_offsets(dims["S"] if parallax is None else parallax.layers.shape[2])
     flat = templates.reshape(templates.shape[0], -1, dims["C"])
-    return _register_all(image, present, flat, offsets, starts, coarse_to_fine, parallax,
-                         principal_point, threads)  # fmt: skip
-
-
-def assign(cost: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-cost assignment of rows to distinct columns (Hungarian algorithm).
-
-    Shortest augmenting paths with dual potentials (Kuhn-Munkres in the O(n^2 m) form), one
-    row at a time; each augmentation step is vectorised over the columns.
-
-    Args:
-        cost: ``(n, m)`` finite costs; ``min(n, m)`` pairs are assigned.
-
-    Returns:
-        ``(rows, cols)`` int arrays of length ``min(n, m)``, sorted by row (scipy's
-        ``linear_sum_assignment`` convention), minimising ``cost[rows, cols].sum()``.
-    """
-    cost = host_values(check_array("cost", cost, (None, None)))
-    if cost is None:
-        raise ValueError("cost: expected concrete values (assign runs on the host)")
-    cost = cost.astype(np.float64)
-    if cost.shape[0] > cost.shape[1]:
-        cols, rows = assign(cost.T)
-        order = np.argsort(rows)
-        return rows[order], cols[order]
-    n, m = cost.shape
-    u, v = np.zeros(n + 1), np.zeros(m + 1)
-    owner = np.zeros(m + 1, int)  # owner[j]: 1-based row matched to column j (0: none)
-    way = np.zeros(m + 1, int)
-    for i in range(1, n + 1):
-        owner[0], j0 = i, 0
-        slack = np.full(m + 1, np.inf)
-        used = np.zeros(m + 1, bool)
-        while True:
-            used[j0] = True
-            reduced = cost[owner[j0] - 1] - u[owner[j0]] - v[1:]
-            better = ~used[1:] & (reduced < slack[1:])
-            slack[1:][better] = reduced[better]
-            way[1:][better] = j0
-            free = np.flatnonzero(~used[1:]) + 1
-            j1 = free[np.argmin(slack[free])]
-            delta = slack[j1]
-            u[owner[used]] += delta
-            v[used] -= delta
-            slack[~used] -= delta
-            j0 = j1
-            if owner[j0] == 0:
-                break
-        while j0:
-            j1 = way[j0]
-            owner[j0] = owner[j1]
-            j0 = j1
-    cols = np.flatnonzero(owner[1:])
-    rows = owner[1:][cols] - 1
-    order = np.argsort(rows)
-    return rows[order], cols[order]
+    return _register_all(image, present, flat, offsets, starts, problems, coarse_to_fine,
+                         parallax, principal_point, threads)  # fmt: skip
 
 
 class HypothesisScores(NamedTuple):
@@ -768,58 +727,81 @@ def _reach_px(boxes: BlockBoxes, centroids: np.ndarray, principal: np.ndarray) -
     return farthest + PARALLAX_DRIFT_PX + float(np.linalg.norm(origin))
 
 
-def _register_distinct(image, missing, parts, starts, modality, options, principal):
-    """Gains ``(D, K)``, poses ``(D, K, 3)`` and template energies ``(D,)`` (the sum of squares
-    of each canonical template, :func:`_placements`) of distinct ``parts`` registered from the
-    ``K`` centroids ``starts``, one :func:`register` call per grid size (:func:`grid_size_px`);
-    with a ``principal`` point the layers of multi-level parts move with their parallax."""
-    gain = np.zeros((len(parts), len(starts)))
-    pose = np.zeros((len(parts), len(starts), 3))
-    energy = np.zeros(len(parts))
-    buckets: dict[tuple[int, int], list[int]] = {}
-    for i, boxes in enumerate(parts):
-        size = grid_size_px(boxes)
-        layered = principal is not None and len(layer_heights(boxes)) > 1 and len(starts) > 0
-        wide = grid_size_px(boxes, _reach_px(boxes, starts, principal)) if layered else 0
-        buckets.setdefault((size, wide), []).append(i)
-    for (size, wide), members in sorted(buckets.items()):
-        chosen = [parts[i] for i in members]
-        templates = render_parts(chosen, size, modality)
-        energy[members] = np.sum(np.asarray(templates, np.float64) ** 2, axis=(1, 2, 3))
-        if not len(starts):
-            continue
-        camera = {}
-        if wide:
-            camera = {"parallax": render_layers(chosen, wide, modality),
-                      "principal_point": principal}  # fmt: skip
-        drop_programs_near_map_limit()  # long runs over many shape buckets (jaxpose._programs)
-        reg = register(image, missing, templates, starts, **options, **camera)
-        gain[members] = np.asarray(reg.sse_zero - reg.sse, np.float64)
-        pose[members] = np.asarray(reg.pose)
-    return gain, pose, energy
+class _DistinctParts:
+    """The distinct sub-parts of a frame's hypotheses, registered on demand from its starts.
 
+    Attributes:
+        gain: ``(D, K)`` gains ``G`` of the ``D`` parts registered from the ``K`` starts (NaN
+            where not registered yet).
+        pose: ``(D, K, 3)`` their registered poses (NaN likewise).
+        done: ``(D, K)`` bool, the pairs registered so far.
+        energy: ``(D,)`` template energies (the sum of squares of each canonical template,
+            :func:`_placements`).
 
-def _placements(gain, energy, num_segments):
-    """Where each sub-part of one hypothesis goes, and the SSE it removes (module docstring).
-
-    Args:
-        gain: ``(C, K + J)`` gains of the hypothesis' sub-parts registered from the ``K``
-            segment centroids, then the ``J`` occluder centroids.
-        energy: ``(C,)`` template energies ``sum T^2``: minus the gain of the sub-part on the
-            bare table.
-        num_segments: ``K``.
-
-    Returns:
-        ``(column (C,), total)``: each sub-part's column of ``gain`` (``-1``: the bare table)
-        and the summed gain, from the Hungarian assignment over the segments, the occluders
-        (gain capped at 0) and one table place per sub-part.
+    The parts are grouped by grid size (:func:`grid_size_px`) and rendered once per group;
+    each :meth:`register` is one :func:`register` call per group with pairs to solve. With a
+    ``principal`` point the layers of multi-level parts move with their parallax, on grids
+    wide enough for every start (so a pair's result does not depend on when it is solved).
     """
-    placed = np.concatenate([gain[:, :num_segments], np.minimum(gain[:, num_segments:], 0.0)], 1)
-    # measured from the table (gain + energy), every table place is worth 0 to every sub-part
-    options = np.concatenate([placed + energy[:, None], np.zeros((len(energy), len(energy)))], 1)
-    rows, cols = assign(-options)
-    column = np.where(cols < placed.shape[1], cols, -1)
-    return column[np.argsort(rows)], float(options[rows, cols].sum() - energy.sum())
+
+    def __init__(self, image, missing, parts, starts, modality, options, principal):
+        self._frame = (image, missing, starts, options)
+        self.gain = np.full((len(parts), len(starts)), np.nan)
+        self.pose = np.full((len(parts), len(starts), 3), np.nan)
+        self.done = np.zeros((len(parts), len(starts)), bool)
+        self._support: dict[int, np.ndarray] = {}  # per part: offsets of its template's pixels
+        self.energy = np.zeros(len(parts))
+        buckets: dict[tuple[int, int], list[int]] = {}
+        for i, boxes in enumerate(parts):
+            size = grid_size_px(boxes)
+            layered = principal is not None and len(layer_heights(boxes)) > 1 and len(starts) > 0
+            wide = grid_size_px(boxes, _reach_px(boxes, starts, principal)) if layered else 0
+            buckets.setdefault((size, wide), []).append(i)
+        self._groups = []
+        for (size, wide), members in sorted(buckets.items()):
+            chosen = [parts[i] for i in members]
+            templates = render_parts(chosen, size, modality)
+            self.energy[members] = np.sum(np.asarray(templates, np.float64) ** 2, axis=(1, 2, 3))
+            camera = {}
+            if wide:
+                camera = {"parallax": render_layers(chosen, wide, modality),
+                          "principal_point": principal}  # fmt: skip
+            self._groups.append((np.array(members), templates, camera))
+            covered = np.asarray(templates).reshape(len(members), size * size, -1).any(-1)
+            offsets = np.asarray(template_offsets(size))
+            for i, row in zip(members, covered, strict=True):
+                self._support[i] = offsets[row]
+        self._shape = np.asarray(image).shape[:2]
+        self._pixels: dict[tuple[int, int], np.ndarray] = {}
+
+    def register(self, wanted: np.ndarray) -> None:
+        """Register the ``(D, K)`` bool ``wanted`` pairs not registered yet."""
+        image, missing, starts, options = self._frame
+        todo = wanted & ~self.done
+        for members, templates, camera in self._groups:
+            pairs = todo[members]
+            if not pairs.any():
+                continue
+            drop_programs_near_map_limit()  # long runs over many shape buckets (jaxpose._programs)
+            reg = register(image, missing, templates, starts, **options, **camera, pairs=pairs)
+            rows, cols = np.nonzero(pairs)
+            gain = np.asarray(reg.sse_zero - reg.sse, np.float64)
+            self.gain[members[rows], cols] = gain[rows, cols]
+            self.pose[members[rows], cols] = np.asarray(reg.pose)[rows, cols]
+        self.done |= todo
+
+    def pixels(self, part: int, start: int) -> np.ndarray:
+        """Sorted unique codes of the image pixels (rounded, off the image included) that the
+        template of ``part`` covers at its registered pose from ``start``."""
+        key = (part, start)
+        if key not in self._pixels:
+            theta, tx, ty = self.pose[part, start]
+            u = self._support[part]
+            x = np.rint(np.cos(theta) * u[:, 0] - np.sin(theta) * u[:, 1] + tx).astype(np.int64)
+            y = np.rint(np.sin(theta) * u[:, 0] + np.cos(theta) * u[:, 1] + ty).astype(np.int64)
+            span = 4 * max(self._shape)  # codes stay distinct well past the image
+            self._pixels[key] = np.unique((y + span) * 3 * span + (x + span))
+        return self._pixels[key]
 
 
 def _score_modality(image, missing, hypotheses, centroids, occluders, modality, options,
@@ -842,20 +824,41 @@ def _score_modality(image, missing, hypotheses, centroids, occluders, modality, 
                 parts.append(boxes)
             rows.append(index[key])
         which.append(np.array(rows, int))
+    num_k = len(centroids)
     starts = np.concatenate([np.asarray(centroids, np.float64).reshape(-1, 2),
                              np.asarray(occluders, np.float64).reshape(-1, 2)])  # fmt: skip
-    if parts:
-        gain_all, pose_all, energy_all = _register_distinct(
-            image, missing, parts, starts, modality, options, principal
-        )
-    log_lik, segments, poses = [], [], []
-    for rows_of in which:
-        seg, total = np.full(len(rows_of), -1), 0.0
-        pose = np.full((len(rows_of), 3), np.nan)
+    distinct = _DistinctParts(image, missing, parts, starts, modality, options, principal)
+    on_segments = np.zeros(distinct.done.shape, bool)
+    on_segments[:, :num_k] = True
+    distinct.register(on_segments)
+    # each hypothesis' placement search asks for the occluder gains it needs (placement
+    # module); the requests of all searches are registered together, then they resume
+    placed: dict[int, tuple[np.ndarray, float]] = {}
+    searches = {}
+    for h, rows_of in enumerate(which):
         if len(rows_of):
-            seg, total = _placements(gain_all[rows_of], energy_all[rows_of], len(centroids))
-            on = seg >= 0
-            pose[on] = pose_all[rows_of[on], seg[on]]
+            searches[h] = best_placement(
+                lambda rows_of=rows_of: (distinct.gain[rows_of], distinct.done[rows_of]),
+                distinct.energy[rows_of],
+                num_k,
+                lambda c, col, rows_of=rows_of: distinct.pixels(rows_of[c], col),
+            )
+    while searches:
+        wanted = np.zeros(distinct.done.shape, bool)
+        for h, search in list(searches.items()):
+            try:
+                for c, col in next(search):
+                    wanted[which[h][c], col] = True
+            except StopIteration as finished:
+                placed[h] = finished.value
+                del searches[h]
+        distinct.register(wanted)
+    log_lik, segments, poses = [], [], []
+    for h, rows_of in enumerate(which):
+        seg, total = placed.get(h, (np.full(0, -1), 0.0))
+        pose = np.full((len(rows_of), 3), np.nan)
+        on = seg >= 0
+        pose[on] = distinct.pose[rows_of[on], seg[on]]
         log_lik.append(-(e0 - total) / (2 * sigma2) + const)
         segments.append(seg)
         poses.append(pose)

@@ -8,6 +8,7 @@ from scipy.optimize import least_squares, linear_sum_assignment
 
 import jaxpose.assembly.registration as reg
 from benchmarks.assembly.registration import numpy_residual
+from jaxpose.assembly import placement
 from jaxpose.assembly.state import BlockPlacement
 from jaxpose.render import boxes_from_layout
 from jaxpose.synth.top_faces import draw_top_faces
@@ -129,25 +130,27 @@ def test_problems_on_threads_equal_one_call(templates, coarse_to_fine):
     assert one.pose.shape == (2, 2, 3)
 
 
-@pytest.mark.parametrize("shape", [(4, 4), (3, 6), (6, 3), (1, 5), (7, 7)])
-def test_assignment_equals_scipy(shape):
-    rng = np.random.default_rng(sum(shape))
-    for trial in range(10):
-        cost = rng.normal(size=shape) if trial % 2 else rng.integers(0, 4, shape).astype(float)
-        rows, cols = reg.assign(cost)
-        ref_rows, ref_cols = linear_sum_assignment(cost)
-        assert len(set(cols.tolist())) == len(cols)
-        assert cost[rows, cols].sum() == pytest.approx(cost[ref_rows, ref_cols].sum())
-        if trial % 2:  # unique optimum for continuous costs
-            np.testing.assert_array_equal(rows, ref_rows)
-            np.testing.assert_array_equal(cols, ref_cols)
 
-
-def test_assignment_brute_force_small():
-    cost = np.array([[4.0, 1.0, 3.0], [2.0, 0.0, 5.0], [3.0, 2.0, 2.0]])
-    best = min(itertools.permutations(range(3)), key=lambda p: sum(cost[i, p[i]] for i in range(3)))
-    np.testing.assert_array_equal(reg.assign(cost)[1], best)
-
+@pytest.mark.parametrize("threads", [1, 2])
+def test_chosen_pairs_equal_their_entries_of_every_pair(templates, threads):
+    """``pairs`` solves only the chosen (template, centroid) problems: bit for bit their entries
+    of the all-pairs registration; the others NaN with no steps."""
+    _, t = templates
+    rgb, _, missing, centroid = _frame()
+    both = np.concatenate([np.asarray(t), reg.render_parts([boxes_from_layout(OTHER)],
+                                                           t.shape[1], "rgb")])  # fmt: skip
+    centroids = np.concatenate([centroid, centroid + [[9.0, -4.0]], [[20.0, 60.0]]])
+    every = reg.register(rgb, missing, both, centroids, num_rotations=R, threads=threads)
+    chosen = np.array([[True, False, True], [False, True, False]])
+    some = reg.register(rgb, missing, both, centroids, num_rotations=R, threads=threads,
+                        pairs=chosen)  # fmt: skip
+    for name, a, b in zip(every._fields, every, some, strict=True):
+        a, b = np.asarray(a), np.asarray(b)
+        np.testing.assert_array_equal(a[chosen], b[chosen], err_msg=name)
+        if name in ("num_steps", "coarse_steps"):
+            assert (b[~chosen] == 0).all() and (a[~chosen] > 0).any()
+        else:
+            assert np.isnan(b[~chosen]).all()
 
 def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
     rgb, depth, missing, centroid = _frame()
@@ -176,28 +179,6 @@ def _template(boxes):
     return reg.render_parts([boxes], reg.grid_size_px(boxes), "rgb")[0]
 
 
-def test_placements_are_the_best_of_every_distinct_choice():
-    """Each sub-part on a distinct segment, a distinct occluder (gain capped at 0) or the bare
-    table (minus its energy): the assignment against enumerating every choice."""
-    rng = np.random.default_rng(3)
-    for count, segments, occluders in [(1, 0, 0), (2, 1, 0), (3, 1, 1), (3, 2, 2), (2, 3, 1)]:
-        for _ in range(5):
-            gain = rng.normal(0.0, 5.0, (count, segments + occluders))
-            energy = rng.uniform(1.0, 10.0, count)
-            columns, total = reg._placements(gain, energy, segments)
-            capped = np.concatenate([gain[:, :segments], np.minimum(gain[:, segments:], 0)], 1)
-            best = -np.inf
-            for choice in itertools.product(range(-1, segments + occluders), repeat=count):
-                used = [c for c in choice if c >= 0]
-                if len(used) == len(set(used)):
-                    value = sum(capped[i, c] if c >= 0 else -energy[i]
-                                for i, c in enumerate(choice))  # fmt: skip
-                    best = max(best, value)
-            assert total == pytest.approx(best, abs=1e-9)
-            value = sum(capped[i, c] if c >= 0 else -energy[i] for i, c in enumerate(columns))
-            assert value == pytest.approx(total, abs=1e-9)
-
-
 def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
     """A hypothesis with a sub-part that the frame does not show: on the bare table it costs its
     whole template energy (eq. 2); under an occluder large enough to cover it, nothing."""
@@ -217,6 +198,106 @@ def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
     gap = hidden.log_lik[1] - hidden.log_lik[0]
     assert -1e-3 * energy <= gap <= 0.0
 
+
+
+
+def _cover(boxes, pose):
+    """``(H, W)`` bool: the image pixels whose centre maps into a covered pixel of the template
+    of ``boxes`` at ``pose`` (inverse mapping, rounded to the template grid)."""
+    template = np.asarray(_template(boxes)).any(-1)
+    c = (template.shape[0] - 1) / 2
+    ys, xs = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]]
+    dx, dy = xs - pose[1], ys - pose[2]
+    u = np.cos(pose[0]) * dx + np.sin(pose[0]) * dy
+    v = -np.sin(pose[0]) * dx + np.cos(pose[0]) * dy
+    col, row = np.rint(u + c).astype(int), np.rint(v + c).astype(int)
+    inside = (col >= 0) & (col < template.shape[1]) & (row >= 0) & (row < template.shape[0])
+    return inside & template[np.clip(row, 0, len(template) - 1), np.clip(col, 0, len(template) - 1)]
+
+def test_lazy_occluders_score_as_registering_every_sub_part_at_every_occluder(monkeypatch):
+    """Occluder gains are registered only where an assignment bounded by their cap (0) would
+    use them: every hypothesis scores as the best of every choice of distinct places (segments,
+    capped occluders, the table) without collisions, with every distinct sub-part registered
+    from every segment and every occluder, and fewer pairs solved. The reference finds
+    collisions on image masks of the templates (each image pixel mapped back to the template
+    grid), not on the scorer's rounded template pixels."""
+    rgb, _, missing, centroid = _frame()
+    hand = missing.copy()
+    hand[2:34, 66:96] = True  # covers a 2x2, not a 2x4
+    hand[50:72, 0:40] = True  # at the border: covers the 2x4s too
+    hand[60:64, 60:70] = True  # covers nothing
+    occluders = np.array([[80.5, 17.5], [19.5, 60.5], [64.5, 61.5]])
+    centroids = np.concatenate([centroid, [[60.0, 14.0]]])
+    single = {1: P(0.0, 0.0, 0.0, 0)}
+    wide = {4: P(0.0, 0.0, 0.0, 0), 5: P(32.0, 0.0, 0.0, 0)}
+    layouts = [[PART], [PART, single], [PART, single, OTHER], [single], [wide, single, OTHER],
+               [], [OTHER, PART, single, wide]]  # fmt: skip
+    hyps = [[boxes_from_layout(p) for p in hyp] for hyp in layouts]
+    solved = []
+    register = reg.register
+
+    def counting(*args, pairs=None, **kwargs):
+        solved.append(int(np.sum(pairs)))
+        return register(*args, pairs=pairs, **kwargs)
+
+    monkeypatch.setattr(reg, "register", counting)
+    scores = reg.score_hypotheses(hyps, centroids, hand, rgb=rgb, num_rotations=R,
+                                  occluders=occluders)  # fmt: skip
+    monkeypatch.undo()
+    starts = np.concatenate([centroids, occluders])
+    distinct = {reg._part_key(b): b for hyp in hyps for b in hyp}
+    every = {}  # per distinct sub-part: its gains from every start and its template energy
+    for key, b in distinct.items():
+        r = reg.register(rgb, hand, _template(b)[None], starts, num_rotations=R)
+        energy = np.sum(np.asarray(_template(b), np.float64) ** 2)
+        every[key] = (np.asarray(r.sse_zero - r.sse, np.float64)[0], energy, np.asarray(r.pose)[0])
+    image = np.asarray(rgb, np.float32)  # as the scorer holds it
+    e0, n = np.sum(~hand[..., None] * image**2), 3 * np.sum(~hand)
+    collisions_matter = False
+    for h, hyp in enumerate(hyps):
+        total = free = 0.0
+        if hyp:
+            keys = [reg._part_key(b) for b in hyp]
+            total = free = -np.inf
+            for choice in itertools.product(range(-1, len(starts)), repeat=len(hyp)):
+                on = [(i, c) for i, c in enumerate(choice) if c >= 0]
+                if len({c for _, c in on}) < len(on):
+                    continue
+                masks = [_cover(hyp[i], every[keys[i]][2][c]) for i, c in on]
+                value = sum(
+                    -every[k][1] if c < 0
+                    else every[k][0][c] if c < len(centroids) else min(every[k][0][c], 0.0)
+                    for k, c in zip(keys, choice, strict=True)
+                )  # fmt: skip
+                free = max(free, value)
+                if not any(np.sum(a & b) > placement.COLLISION_SHARE * min(a.sum(), b.sum())
+                           for a, b in itertools.combinations(masks, 2)):  # fmt: skip
+                    total = max(total, value)
+            collisions_matter |= total < free - 1.0
+        expected = -0.5 * (e0 - total) - 0.5 * n * np.log(2 * np.pi)
+        assert scores.log_lik[h] == pytest.approx(expected, rel=1e-9)
+    assert collisions_matter  # some hypothesis' best choice without the rule explains pixels twice
+    assert any((seg >= len(centroids)).any() for seg in scores.segments)
+    assert 0 < sum(solved) - len(distinct) * len(centroids) < len(distinct) * len(occluders)
+
+
+def test_two_sub_parts_cannot_explain_the_same_blocks():
+    """Depth cannot tell a stack from another of the same shape: a hypothesis with a second
+    such sub-part, registered from a second centroid on the same blocks, would explain their
+    pixels twice. The collision rule puts it on the bare table instead, where it pays its
+    whole template energy (eq. 2)."""
+    _, depth, missing, centroid = _frame()
+    centroids = np.concatenate([centroid, centroid + [[5.0, 3.0]]])
+    twin = {5: P(0.0, 0.0, 0.0, 0), 3: P(16.0, 0.0, 19.2, 0)}  # green 2x4, yellow 2x2 on it
+    hyps = [[boxes_from_layout(PART)], [boxes_from_layout(PART), boxes_from_layout(twin)]]
+    scores = reg.score_hypotheses(hyps, centroids, missing, depth=depth, modality="depth",
+                                  num_rotations=R)  # fmt: skip
+    twin_boxes = boxes_from_layout(twin)
+    template = reg.render_parts([twin_boxes], reg.grid_size_px(twin_boxes), "depth")
+    energy = float(np.sum(np.asarray(template, np.float64) ** 2))
+    gap = scores.log_lik[1] - scores.log_lik[0]
+    assert gap == pytest.approx(-energy / (2 * reg.SIGMA2["depth"]), rel=1e-3)
+    assert sorted(scores.segments[1].tolist())[0] == -1
 
 def test_a_template_off_the_image_pays_as_on_the_bare_table():
     """Past the border the image is bare table: a template registered from a start off the
@@ -327,4 +408,4 @@ def test_bad_input_is_rejected(templates):
         reg.score_hypotheses([[boxes_from_layout(PART)]], centroid, missing, rgb=rgb,
                              occluders=np.zeros((2, 3)))  # fmt: skip
     with pytest.raises(ValueError, match="cost"):
-        reg.assign(np.array([[1.0, np.inf]]))
+        placement.assign(np.array([[1.0, np.inf]]))
