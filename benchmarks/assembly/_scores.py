@@ -3,10 +3,11 @@
 Scoring every keyframe of the full sets takes hours on 2 CPU cores, so each video's
 ``score_modalities`` result is written (atomically) under
 ``cache_root()/scores/<code>/<model>/<set>/<video>.pkl`` as soon as it is computed, and read back
-by a later run. The key is exact: ``<code>`` hashes the sources of the scorer,
-:mod:`jaxpose.methods.assembly_parser` and every ``jaxpose`` module it imports, transitively
-(any change to them scores afresh; an edit elsewhere, e.g. to the metrics or the body models,
-keeps the scores of hours of registration), and ``<model>`` the pickled
+by a later run. The key is exact: ``<code>`` hashes the code of the scorer,
+:mod:`jaxpose.methods.assembly_parser` and every ``jaxpose`` module it imports, transitively,
+as syntax trees without docstrings (any change to the code scores afresh; an edit to the
+documentation, or to a module elsewhere, e.g. the metrics or the body models, keeps the scores
+of hours of registration), and ``<model>`` the pickled
 :class:`AssemblyModel` (state space, transitions, classifier, settings); the video folder is
 part of the set's cache, which is a deterministic function of its name (``_videos.py``).
 """
@@ -72,15 +73,32 @@ def scorer_sources(root: str = "jaxpose.methods.assembly_parser") -> list[Path]:
     return sorted(files)
 
 
+def _code_only(source: bytes) -> str:
+    """The syntax tree of a module without its docstrings (comments are not in the tree), so
+    that edits to the documentation keep the key."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
 @functools.cache
 def code_fingerprint() -> str:
-    """12 hex digits of the SHA-256 of the scorer's sources (:func:`scorer_sources`, each with
-    its path under the repository), computed once per process (the code it imported, even if
-    the files change later)."""
+    """12 hex digits of the SHA-256 of the scorer's code (:func:`scorer_sources`, each with its
+    path under the repository and its syntax tree without docstrings), computed once per
+    process (the code it imported, even if the files change later)."""
     digest = hashlib.sha256()
     for path in scorer_sources():
         digest.update(str(path.relative_to(_SOURCES)).encode())
-        digest.update(path.read_bytes())
+        digest.update(_code_only(path.read_bytes()).encode())
     return digest.hexdigest()[:12]
 
 

@@ -71,3 +71,14 @@ def test_the_code_key_covers_every_module_the_scorer_imports():
     names = {str(p.relative_to(_scores._SOURCES)) for p in _scores.scorer_sources()}
     assert {"jaxpose/assembly/registration.py", "kernels/bilinear.py"} <= names
     assert not any(n.startswith(("jaxpose/eval/", "jaxpose/body/", "benchmarks/")) for n in names)
+
+
+def test_the_code_key_ignores_docstrings_and_comments_but_not_code():
+    source = b'"""Module."""\n\ndef f(x):\n    """Twice x."""\n    return 2 * x  # double\n'
+    documented = (b'"""Module, documented."""\n\ndef f(x):\n    """Twice ``x``, in px."""\n'
+                  b"    # the factor\n    return 2 * x\n")  # fmt: skip
+    changed = b'"""Module."""\n\ndef f(x):\n    """Twice x."""\n    return 3 * x\n'
+    undocumented = b"def f(x):\n    return 2 * x\n"
+    key = _scores._code_only(source)
+    assert _scores._code_only(documented) == key == _scores._code_only(undocumented)
+    assert _scores._code_only(changed) != key
