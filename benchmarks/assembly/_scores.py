@@ -1,9 +1,18 @@
-"""Keyframe scores of the parsing part, cached per video so that an interrupted run resumes.
+"""Keyframe scores of the parsing part, stored per video so that an interrupted run resumes.
 
-Scoring every keyframe of the full sets takes hours on 2 CPU cores, so each video's
-``score_modalities`` result is written (atomically) under
-``cache_root()/scores/<code>/<model>/<set>/<video>.pkl`` as soon as it is computed, and read back
-by a later run. The key is exact: ``<code>`` hashes the code of the scorer,
+Scoring every keyframe of the full sets takes hours on 2 CPU cores (Table 2: about 12 hours),
+longer than one working session on this project's machines, whose home folders do not outlive
+the session. So each video's ``score_modalities`` result is written (atomically, as a ``.npz``
+of plain arrays: no pickle is ever loaded) under ``<root>/<code>/<model>/<set>/<video>.npz`` as
+soon as it is computed, and read back by a later run from either of two roots:
+
+* the score archive :data:`ARCHIVE` (``benchmarks/assembly/score_archive``, part of the
+  repository): scores that a run measured and that were committed with
+  ``python -m benchmarks.assembly._scores archive``, so that the full tables can be assembled
+  over several sessions from the same code;
+* the user cache ``cache_root()/scores`` (``$JAXPOSE_CACHE``), where new scores are written.
+
+The key is exact: ``<code>`` hashes the code of the scorer,
 :mod:`jaxpose.methods.assembly_parser` and every ``jaxpose`` module it imports, transitively,
 as syntax trees without docstrings (any change to the code scores afresh; an edit to the
 documentation, or to a module elsewhere, e.g. the metrics or the body models, keeps the scores
@@ -19,13 +28,18 @@ import functools
 import hashlib
 import importlib.util
 import pickle
+import shutil
 from pathlib import Path
 
+import numpy as np
+
 from benchmarks.assembly._videos import cache_root
-from jaxpose._io import atomic_write
+from jaxpose._io import atomic_savez
 from jaxpose.methods.assembly_parser import AssemblyModel, VideoScores, score_modalities
 
 _SOURCES = Path(__file__).resolve().parents[2]
+#: The committed score archive (module docstring): searched before the user cache.
+ARCHIVE = Path(__file__).resolve().parent / "score_archive"
 
 
 def _with_parents(name: str) -> list[str]:
@@ -107,21 +121,109 @@ def model_fingerprint(model: AssemblyModel) -> str:
     return hashlib.sha256(pickle.dumps(model)).hexdigest()[:12]
 
 
+def scores_to_arrays(scores: dict[str, VideoScores]) -> dict[str, np.ndarray]:
+    """``{modality: VideoScores}`` as flat named arrays (``"<modality>.<field>"``), for
+    ``np.savez``: the poses of every (frame, state) concatenated into one ``(N, 3)`` float64
+    array with their ``(T, S)`` sub-part counts, the timings as names and seconds."""
+    arrays = {}
+    for modality, s in scores.items():
+        flat = [pose for row in s.poses for pose in row]
+        arrays |= {
+            f"{modality}.frames": np.asarray(s.frames),
+            f"{modality}.granularity": np.asarray(s.granularity),
+            f"{modality}.modality": np.asarray(s.modality),
+            f"{modality}.log_lik": np.asarray(s.log_lik),
+            f"{modality}.scored": np.asarray(s.scored),
+            f"{modality}.pose_counts": np.asarray([len(p) for p in flat], np.int64).reshape(
+                s.log_lik.shape
+            ),
+            f"{modality}.poses": np.concatenate(
+                [np.asarray(p, np.float64).reshape(-1, 3) for p in flat] or [np.zeros((0, 3))]
+            ),
+            f"{modality}.timing_names": np.asarray(list(s.timings), dtype=str),
+            f"{modality}.timing_seconds": np.asarray(list(s.timings.values()), np.float64),
+        }
+    return arrays
+
+
+def scores_from_arrays(arrays) -> dict[str, VideoScores]:
+    """The inverse of :func:`scores_to_arrays` (poses come back as float64)."""
+    fields: dict[str, dict[str, np.ndarray]] = {}
+    for name in arrays:
+        modality, field = name.split(".", 1)
+        fields.setdefault(modality, {})[field] = arrays[name]
+    out = {}
+    for modality, get in fields.items():
+        counts = get["pose_counts"]
+        poses = np.split(get["poses"], np.cumsum(counts.reshape(-1))[:-1])
+        rows = [poses[t * counts.shape[1] : (t + 1) * counts.shape[1]]
+                for t in range(counts.shape[0])]  # fmt: skip
+        out[modality] = VideoScores(
+            frames=get["frames"],
+            granularity=str(get["granularity"]),
+            modality=str(get["modality"]),
+            log_lik=get["log_lik"],
+            scored=get["scored"],
+            poses=rows,
+            timings=dict(
+                zip(get["timing_names"].tolist(), get["timing_seconds"].tolist(), strict=True)
+            ),
+        )
+    return out
+
+
+def _entry(model: AssemblyModel, folder) -> Path:
+    """``<code>/<model>/<set>/<video>.npz`` of ``folder`` scored by ``model``."""
+    root = Path(folder.root)
+    return (Path(code_fingerprint()) / model_fingerprint(model) / root.parent.name
+            / f"{root.name}.npz")  # fmt: skip
+
+
 def cached_keyframe_scores(model: AssemblyModel, folder) -> dict[str, VideoScores]:
-    """``score_modalities(model, folder, frames="keyframes")``, read from the cache when there.
+    """``score_modalities(model, folder, frames="keyframes")``, read from the archive or the
+    cache when there, else computed and written to the cache.
 
     ``folder`` is a video of a cached set (its parent folder names the set, e.g.
     ``child-n72-seed1``).
     """
-    root = Path(folder.root)
-    path = (cache_root() / "scores" / code_fingerprint() / model_fingerprint(model)
-            / root.parent.name / f"{root.name}.pkl")  # fmt: skip
-    if path.exists():
-        with open(path, "rb") as f:
-            return pickle.load(f)
+    entry = _entry(model, folder)
+    for root in (ARCHIVE, cache_root() / "scores"):
+        if (root / entry).exists():
+            with np.load(root / entry, allow_pickle=False) as arrays:
+                return scores_from_arrays(arrays)
     scores = score_modalities(model, folder, frames="keyframes")
-    atomic_write(path, lambda f: pickle.dump(scores, f))
+    atomic_savez(cache_root() / "scores" / entry, scores_to_arrays(scores))
     return scores
 
 
+def archive(cache: Path | None = None, into: Path = ARCHIVE) -> list[Path]:
+    """Copy the cached scores of the current code (``cache``, default ``cache_root()/scores``)
+    into the archive ``into``, and remove the archive's entries of any other code (they can no
+    longer be read: the key is exact). Returns the archive files added."""
+    cache = cache_root() / "scores" if cache is None else cache
+    code = code_fingerprint()
+    added = []
+    for source in sorted((cache / code).rglob("*.npz")):
+        target = into / source.relative_to(cache)
+        if not target.exists():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source, target)
+            added.append(target)
+    for stale in into.glob("*"):
+        if stale.is_dir() and stale.name != code:
+            shutil.rmtree(stale)
+    return added
+
+
 code_fingerprint()  # at import, next to importing jaxpose
+
+if __name__ == "__main__":
+    import argparse
+
+    cli = argparse.ArgumentParser(description="The parsing benchmark's per-video score store.")
+    cli.add_argument(
+        "command", choices=["archive"], help=f"copy the current code's cached scores into {ARCHIVE}"
+    )
+    cli.parse_args()
+    for path in archive():
+        print(path.relative_to(_SOURCES))

@@ -25,11 +25,13 @@ def tiny(tmp_path_factory):
 
 def test_scores_are_written_once_and_read_back(tiny, tmp_path, monkeypatch):
     model, folder = tiny
-    monkeypatch.setenv("JAXPOSE_CACHE", str(tmp_path))
+    monkeypatch.setenv("JAXPOSE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(_scores, "ARCHIVE", tmp_path / "archive")
     first = _scores.cached_keyframe_scores(model, folder)
-    written = list(tmp_path.rglob("*.pkl"))
-    assert [p.name for p in written] == ["video_000.pkl"]
+    written = list(tmp_path.rglob("*.npz"))
+    assert [p.name for p in written] == ["video_000.npz"]
     assert written[0].parent.name == "controlled-n1-seed0"
+    assert not (tmp_path / "archive").exists()  # new scores go to the cache only
 
     def fail(*args, **kwargs):
         raise AssertionError("scored again instead of reading the cache")
@@ -40,6 +42,60 @@ def test_scores_are_written_once_and_read_back(tiny, tmp_path, monkeypatch):
     for modality in ap.MODALITIES:
         np.testing.assert_array_equal(again[modality].log_lik, first[modality].log_lik)
         np.testing.assert_array_equal(again[modality].scored, first[modality].scored)
+
+    # archived, the scores are read from the archive even when the cache is gone
+    added = _scores.archive(into=tmp_path / "archive")
+    assert [p.relative_to(tmp_path / "archive") for p in added] == [
+        written[0].relative_to(tmp_path / "cache" / "benchmarks" / "assembly" / "scores")
+    ]
+    assert _scores.archive(into=tmp_path / "archive") == []  # already there
+    for path in written:
+        path.unlink()
+    archived = _scores.cached_keyframe_scores(model, folder)
+    np.testing.assert_array_equal(archived["rgb"].log_lik, first["rgb"].log_lik)
+
+
+def test_archiving_drops_the_entries_of_other_code(tmp_path, monkeypatch):
+    monkeypatch.setenv("JAXPOSE_CACHE", str(tmp_path / "cache"))
+    stale = tmp_path / "archive" / "000000000000" / "model" / "set" / "video_000.npz"
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"")
+    assert _scores.archive(into=tmp_path / "archive") == []
+    assert not stale.exists() and (tmp_path / "archive").exists()
+
+
+def test_scores_round_trip_through_plain_arrays():
+    """Every field comes back equal (poses as float64), with ragged sub-part counts, NaN
+    poses of unscored states and an empty state's (0, 3) poses; no array needs pickle."""
+    rng = np.random.default_rng(0)
+    counts = np.array([[0, 1, 2], [0, 3, 1]])
+    poses = [[rng.normal(size=(c, 3)).astype(np.float32) for c in row] for row in counts]
+    poses[1][2][:] = np.nan
+    rgb = ap.VideoScores(
+        frames=np.array([4, 9], np.int32), granularity="keyframes", modality="rgb",
+        log_lik=rng.normal(size=(2, 3)), scored=np.array([[True, True, False]] * 2),
+        poses=poses, timings={"plane": 0.5, "register": 12.25},
+    )  # fmt: skip
+    scores = {"rgb": rgb, "combined": rgb._replace(modality="combined", log_lik=2 * rgb.log_lik)}
+    arrays = _scores.scores_to_arrays(scores)
+    assert all(a.dtype != object for a in arrays.values())
+    back = _scores.scores_from_arrays(arrays)
+    assert list(back) == ["rgb", "combined"]
+    for name, original in scores.items():
+        got = back[name]
+        assert (got.granularity, got.modality, got.timings) == (
+            original.granularity, original.modality, original.timings
+        )  # fmt: skip
+        for field in ("frames", "log_lik", "scored"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(original, field))
+            assert getattr(got, field).dtype == getattr(original, field).dtype
+        assert [[p.shape for p in row] for row in got.poses] == [
+            [p.shape for p in row] for row in original.poses
+        ]
+        for row, original_row in zip(got.poses, original.poses, strict=True):
+            for p, q in zip(row, original_row, strict=True):
+                assert p.dtype == np.float64
+                np.testing.assert_array_equal(p, q)
 
 
 def test_another_model_gets_another_entry(tiny):
