@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.assembly._videos import cache_root
-from jaxpose._io import atomic_savez
+from jaxpose._io import atomic_savez, atomic_write
 from jaxpose.methods.assembly_parser import AssemblyModel, VideoScores, score_modalities
 
 _SOURCES = Path(__file__).resolve().parents[2]
@@ -131,7 +131,6 @@ def scores_to_arrays(scores: dict[str, VideoScores]) -> dict[str, np.ndarray]:
         arrays |= {
             f"{modality}.frames": np.asarray(s.frames),
             f"{modality}.granularity": np.asarray(s.granularity),
-            f"{modality}.modality": np.asarray(s.modality),
             f"{modality}.log_lik": np.asarray(s.log_lik),
             f"{modality}.scored": np.asarray(s.scored),
             f"{modality}.pose_counts": np.asarray([len(p) for p in flat], np.int64).reshape(
@@ -161,7 +160,7 @@ def scores_from_arrays(arrays) -> dict[str, VideoScores]:
         out[modality] = VideoScores(
             frames=get["frames"],
             granularity=str(get["granularity"]),
-            modality=str(get["modality"]),
+            modality=modality,
             log_lik=get["log_lik"],
             scored=get["scored"],
             poses=rows,
@@ -170,6 +169,11 @@ def scores_from_arrays(arrays) -> dict[str, VideoScores]:
             ),
         )
     return out
+
+
+def _cache() -> Path:
+    """The user cache of scores, ``cache_root()/scores``: where new scores are written."""
+    return cache_root() / "scores"
 
 
 def _entry(model: AssemblyModel, folder) -> Path:
@@ -187,28 +191,27 @@ def cached_keyframe_scores(model: AssemblyModel, folder) -> dict[str, VideoScore
     ``child-n72-seed1``).
     """
     entry = _entry(model, folder)
-    for root in (ARCHIVE, cache_root() / "scores"):
+    for root in (ARCHIVE, _cache()):
         if (root / entry).exists():
             with np.load(root / entry, allow_pickle=False) as arrays:
                 return scores_from_arrays(arrays)
     scores = score_modalities(model, folder, frames="keyframes")
-    atomic_savez(cache_root() / "scores" / entry, scores_to_arrays(scores))
+    atomic_savez(_cache() / entry, scores_to_arrays(scores))
     return scores
 
 
 def archive(cache: Path | None = None, into: Path = ARCHIVE) -> list[Path]:
-    """Copy the cached scores of the current code (``cache``, default ``cache_root()/scores``)
-    into the archive ``into``, and remove the archive's entries of any other code (they can no
-    longer be read: the key is exact). Returns the archive files added."""
-    cache = cache_root() / "scores" if cache is None else cache
+    """Copy the cached scores of the current code (``cache``, default the user cache) into the
+    archive ``into`` (each file written atomically), and remove the archive's entries of any
+    other code (they can no longer be read: the key is exact). Returns the archive files added."""
+    cache = _cache() if cache is None else cache
     code = code_fingerprint()
     added = []
     for source in sorted((cache / code).rglob("*.npz")):
         target = into / source.relative_to(cache)
         if not target.exists():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(source, target)
-            added.append(target)
+            data = source.read_bytes()
+            added.append(atomic_write(target, lambda f, data=data: f.write(data)))
     for stale in into.glob("*"):
         if stale.is_dir() and stale.name != code:
             shutil.rmtree(stale)
