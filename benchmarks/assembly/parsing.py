@@ -93,7 +93,9 @@ def _evaluate(decodes, truths, prune: float) -> tuple[dict, float]:
 def _score_all(model: AssemblyModel, folders, desc: str) -> tuple[list[dict], float, int]:
     """Keyframe scores of every video in every modality; registration seconds; keyframes."""
     out, seconds, keyframes = [], 0.0, 0
-    for folder in tqdm(folders, desc=desc, unit="video"):
+    # miniters=1: cached videos load in milliseconds, and tqdm's adaptive interval would
+    # then stay silent for as many computed videos (minutes each) as it skipped cached ones
+    for folder in tqdm(folders, desc=desc, unit="video", miniters=1):
         scores = cached_keyframe_scores(model, folder)
         out.append(scores)
         seconds += scores["combined"].timings["register"]
