@@ -4,8 +4,9 @@ Parts, each a module with ``run(quick: bool)``:
     registration  one frame's hypotheses registered by jaxpose (one compiled program) vs scipy
                   least_squares(method="trf") over the same residual and the same 25 starts;
                   reported under ``registration``
-    parsing       Tables 1-2 (``controlled``, ``child``: rgb / depth / combined block, edge and
-                  state metrics) and Fig. 8 (``pruning``), with ``n_states`` and ``data``;
+    parsing       Tables 1-2 (``controlled``, ``child``: rgb / depth / combined /
+                  combined_sum block, edge and state metrics), Fig. 8 (``pruning``), the
+                  depth weights of ``combined`` (``fusion``), ``n_states`` and ``data``;
                   reported at the top level
 """
 

@@ -26,6 +26,19 @@ Protocol (sec. 6.1):
 * Fig. 8 (``pruning``): the same decodes for a sweep of the pruning coefficient G, with the
   mean share of the state space in the hypothesis sets (``visited_frac``).
 
+Combined RGB-D (``jaxpose.methods.assembly_fusion``): ``combined_sum`` is the paper's sum of the
+RGB and depth log-likelihoods (sec. 5.3.2), ``combined`` the sum with the depth term weighted by
+``w`` from ``DEPTH_WEIGHTS``, chosen on training videos only (``fusion``):
+
+* Table 2: for each held-out video i, nested leave-one-out over the other keyframed child
+  videos j: each j is decoded at every ``w`` by a model trained without i and j, and fold i
+  takes the ``w`` with the best macro state accuracy over them (``select_depth_weight``; the
+  edge and block precisions break ties, then the larger ``w``). No figure of video i, and no
+  model that saw its annotation, enters its choice;
+* Table 1: the ``w`` with the best leave-one-out figures over the keyframed child videos, the
+  training set of Table 1 (``fusion.child_loo``, each video decoded by its own fold). So
+  ``--kinds controlled`` needs the child videos' scores too.
+
 Every keyframe's states are registered once per modality (``settings.coarse_to_fine``, the
 default coarse-to-fine search of ``jaxpose.assembly.registration``, with the parallax of the
 height layers of multi-level sub-parts unless ``--no-parallax``), over the union state space
@@ -41,6 +54,7 @@ decodes only the first N videos of each table.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 
@@ -51,12 +65,8 @@ from tqdm import tqdm
 from benchmarks.assembly._scores import cached_keyframe_scores
 from benchmarks.assembly._videos import cache_root, open_set, video_set
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
-from jaxpose.methods.assembly_parser import (
-    MODALITIES,
-    AssemblyModel,
-    ParserSettings,
-    decode,
-)
+from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
+from jaxpose.methods.assembly_parser import AssemblyModel, ParserSettings, VideoScores, decode
 from jaxpose.synth.blocks import state_sequence, video_plan
 
 CONTROLLED_SEED, CHILD_SEED = 0, 1
@@ -66,6 +76,9 @@ QUICK = {"controlled": 6, "child": 6, "child_sequences": 12, "num_rotations": 8}
 #: (hundreds to thousands of nats between states), so the informative G are tiny:
 #: log G = -690 nats at 1e-300.
 PRUNE_GRID = (0.0, 1e-300, 1e-200, 1e-100, 1e-50, 1e-20, 1e-10, 1e-5, 1e-2, 0.5)
+#: The rows of Tables 1-2: ``combined`` with the cross-validated depth weight, ``combined_sum``
+#: the paper's sum (module docstring).
+ROWS = ("rgb", "depth", "combined", "combined_sum")
 
 
 def _truth(folder) -> list:
@@ -101,6 +114,49 @@ def _score_all(model: AssemblyModel, folders, desc: str) -> tuple[list[dict], fl
         seconds += scores["combined"].timings["register"]
         keyframes += len(scores["combined"].frames)
     return out, seconds, keyframes
+
+
+def _video_figures(model: AssemblyModel, scores: VideoScores, truth) -> dict:
+    """The metrics of one video decoded with G = 0."""
+    return video_metrics(decode(model, scores, prune=0.0).states, truth)
+
+
+def _weight_figures(model, index, scores: dict, truth) -> dict[float, dict]:
+    """``{w: metrics}`` of one video's ``combine(scores, w)`` decoded by ``model``, whose
+    states are ``index`` in the space of ``scores``."""
+    return {w: _video_figures(model, combine(scores, w).select(index), truth)
+            for w in DEPTH_WEIGHTS}  # fmt: skip
+
+
+def _depth_weights(scores: list[dict], truths: list, folds: list, train_without, union, *,
+                   nested: bool):  # fmt: skip
+    """The depth weights of the ``combined`` rows (module docstring).
+
+    Returns the leave-one-out figures ``{w: macro metrics}`` of ``folds`` over the child
+    videos (Table 1's choice) and, with ``nested``, the nested leave-one-out choice of each
+    fold (Table 2's; else an empty list).
+    """
+    loo = [_weight_figures(fold, index, s, truth)
+           for (fold, index), s, truth in zip(folds, scores, truths, strict=True)]  # fmt: skip
+    curve = {w: macro_average([figures[w] for figures in loo]) for w in DEPTH_WEIGHTS}
+    n = len(scores) if nested else 0
+    inner: list[dict[int, dict]] = [{} for _ in range(n)]  # inner[i][j]: fold i validates on j
+    pairs = itertools.combinations(range(n), 2)
+    for i, j in tqdm(pairs, total=n * (n - 1) // 2, desc="depth weight folds", unit="pair",
+                     miniters=1):  # fmt: skip
+        model = train_without({i, j})
+        index = [union.index(s) for s in model.space.states]
+        inner[i][j] = _weight_figures(model, index, scores[j], truths[j])
+        inner[j][i] = _weight_figures(model, index, scores[i], truths[i])
+    chosen = [
+        select_depth_weight(
+            {w: macro_average([figures[w] for figures in inner[i].values()]) for w in DEPTH_WEIGHTS}
+        )
+        if inner[i]
+        else 1.0  # no other video to choose on: the paper's sum
+        for i in range(n)
+    ]
+    return curve, chosen
 
 
 def run(
@@ -143,40 +199,60 @@ def run(
         smoothing="none",
     )  # fmt: skip
     evaluated = {"controlled": controlled[:limit], "child": child[:limit]}
+
+    def train_without(held_out: set[int]) -> AssemblyModel:
+        """A Table 2 model trained on every child sequence but those of ``held_out`` videos."""
+        kept = [folder for k, folder in enumerate(child) if k not in held_out]
+        return AssemblyModel.train(kept, key, settings=settings, classifier=full.classifier,
+                                   sequences=scripts)  # fmt: skip
+
+    # the child folds serve Table 2 and the depth weight of both tables
     folds = []
-    held_out = range(len(evaluated["child"])) if "child" in kinds else ()
-    for i in tqdm(held_out, desc="train folds", unit="fold"):
-        fold = AssemblyModel.train(
-            child[:i] + child[i + 1 :], key, settings=settings, classifier=full.classifier,
-            sequences=scripts,
-        )  # fmt: skip
+    for i in tqdm(range(len(evaluated["child"])), desc="train folds", unit="fold"):
+        fold = train_without({i})
         folds.append((fold, [union.index(s) for s in fold.space.states]))
 
     videos = {"controlled": (table1_model, evaluated["controlled"]),
               "child": (full, evaluated["child"])}  # fmt: skip
     scores, seconds, frames = {}, {}, {}
-    for kind in kinds:
-        scores[kind], seconds[kind], frames[kind] = _score_all(*videos[kind], kind)
+    for kind in ("controlled", "child"):
+        if kind in kinds or kind == "child":
+            scores[kind], seconds[kind], frames[kind] = _score_all(*videos[kind], kind)
     truths = {kind: [_truth(f) for f in folders] for kind, folders in evaluated.items()}
+    loo, chosen = _depth_weights(scores["child"], truths["child"], folds, train_without, union,
+                                 nested="child" in kinds)  # fmt: skip
+    weights = {"controlled": select_depth_weight(loo), "child": chosen}
 
-    def decodes(kind: str, modality: str) -> list:
+    def row_scores(kind: str, row: str) -> list[VideoScores]:
+        if row == "combined":
+            per_video = weights[kind] if kind == "child" else [weights[kind]] * len(scores[kind])
+            return [combine(s, w) for s, w in zip(scores[kind], per_video, strict=True)]
+        return [s["combined" if row == "combined_sum" else row] for s in scores[kind]]
+
+    def decodes(kind: str, row: str) -> list:
         if kind == "controlled":
-            return [(table1_model, s[modality]) for s in scores[kind]]
-        return [(fold, s[modality].select(index))
-                for (fold, index), s in zip(folds, scores[kind], strict=True)]  # fmt: skip
+            return [(table1_model, s) for s in row_scores(kind, row)]
+        return [(fold, s.select(index))
+                for (fold, index), s in zip(folds, row_scores(kind, row), strict=True)]  # fmt: skip
 
     result: dict = {kind: {} for kind in kinds}
     result["pruning"] = {kind: [] for kind in kinds}
     for kind in kinds:
-        for modality in MODALITIES:
-            metrics, _ = _evaluate(decodes(kind, modality), truths[kind], 0.0)
-            result[kind][modality] = metrics
+        for row in ROWS:
+            metrics, _ = _evaluate(decodes(kind, row), truths[kind], 0.0)
+            result[kind][row] = metrics
         for prune in tqdm(PRUNE_GRID, desc=f"pruning {kind}", unit="G"):
             metrics, visited = _evaluate(decodes(kind, "rgb"), truths[kind], prune)
             result["pruning"][kind].append(
                 {"G": prune, "state_acc": metrics["state_acc"], "edge_acc": metrics["edge_acc"],
                  "visited_frac": visited}
             )  # fmt: skip
+    result["fusion"] = {
+        "depth_weights": list(DEPTH_WEIGHTS),
+        "controlled": weights["controlled"],
+        "child": weights["child"],
+        "child_loo": [{"depth_weight": w, **_percent(loo[w])} for w in DEPTH_WEIGHTS],
+    }
     seen = {kind: {s for t in truths[kind] for s in t} for kind in truths}
     child_states = {s for f in child for s in f.ground_truth_states()}
     child_states |= {s for seq in scripts for s in seq}
@@ -195,7 +271,8 @@ def run(
         "num_rotations": settings.num_rotations,
         "coarse_to_fine": settings.coarse_to_fine,
         "parallax": settings.parallax,
-        "register_s_per_keyframe": sum(seconds.values()) / max(sum(frames.values()), 1),
+        "register_s_per_keyframe": sum(seconds[k] for k in kinds)
+        / max(sum(frames[k] for k in kinds), 1),
         "total_s": time.perf_counter() - start,
     }
     return result

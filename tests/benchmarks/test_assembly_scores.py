@@ -127,6 +127,8 @@ def test_the_code_key_covers_every_module_the_scorer_imports():
     names = {str(p.relative_to(_scores._SOURCES)) for p in _scores.scorer_sources()}
     assert {"jaxpose/assembly/registration.py", "kernels/bilinear.py"} <= names
     assert not any(n.startswith(("jaxpose/eval/", "jaxpose/body/", "benchmarks/")) for n in names)
+    # the fusion of RGB and depth scores is applied to stored scores, not part of them
+    assert "jaxpose/methods/assembly_fusion.py" not in names
 
 
 def test_the_code_key_ignores_docstrings_and_comments_but_not_code():

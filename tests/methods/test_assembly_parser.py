@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from jaxpose.assembly.state import edges_with_poses, layout
+from jaxpose.methods import assembly_fusion
 from jaxpose.methods import assembly_parser as ap
 from jaxpose.synth.block_video_io import read_block_video
 from jaxpose.synth.blocks import VideoConfig, build_video, save_video
@@ -174,6 +175,14 @@ def test_modalities_share_one_pass_and_reachable_states_suffice(world):
     assert every["rgb"].scored.all() and np.all(np.isfinite(every["rgb"].log_lik))
     np.testing.assert_array_equal(
         every["combined"].log_lik, every["rgb"].log_lik + every["depth"].log_lik
+    )
+    # the fusion module's weight 1 is the paper's sum, scores and timings; 0 is RGB alone
+    fused = assembly_fusion.combine(every, 1.0)
+    np.testing.assert_array_equal(fused.log_lik, every["combined"].log_lik)
+    assert fused.timings == every["combined"].timings
+    rgb_only = assembly_fusion.combine(every, 0.0)
+    np.testing.assert_array_equal(
+        ap.decode(model, rgb_only).path, ap.decode(model, every["rgb"]).path
     )
     # reachable-only scores: the same values where scored, -inf elsewhere (at the first
     # keyframe only the empty state is reachable: every assembly starts empty)
