@@ -34,7 +34,8 @@ RGB and depth log-likelihoods (sec. 5.3.2), ``combined`` the sum with the depth 
   videos j: each j is decoded at every ``w`` by a model trained without i and j, and fold i
   takes the ``w`` with the best macro state accuracy over them (``select_depth_weight``; the
   edge and block precisions break ties, then the larger ``w``). No figure of video i, and no
-  model that saw its annotation, enters its choice;
+  state space or transition model that saw its sequence, enters its choice (the pixel
+  classifier is every fold's, as above);
 * Table 1: the ``w`` with the best leave-one-out figures over the keyframed child videos, the
   training set of Table 1 (``fusion.child_loo``, each video decoded by its own fold). So
   ``--kinds controlled`` needs the child videos' scores too.
