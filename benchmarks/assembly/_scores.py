@@ -190,14 +190,24 @@ def cached_keyframe_scores(model: AssemblyModel, folder) -> dict[str, VideoScore
     ``folder`` is a video of a cached set (its parent folder names the set, e.g.
     ``child-n72-seed1``).
     """
-    entry = _entry(model, folder)
-    for root in (ARCHIVE, _cache()):
-        if (root / entry).exists():
-            with np.load(root / entry, allow_pickle=False) as arrays:
-                return scores_from_arrays(arrays)
+    stored = _stored(model, folder)
+    if stored is not None:
+        with np.load(stored, allow_pickle=False) as arrays:
+            return scores_from_arrays(arrays)
     scores = score_modalities(model, folder, frames="keyframes")
-    atomic_savez(_cache() / entry, scores_to_arrays(scores))
+    atomic_savez(_cache() / _entry(model, folder), scores_to_arrays(scores))
     return scores
+
+
+def _stored(model: AssemblyModel, folder) -> Path | None:
+    """The archive's or else the cache's file of ``folder``'s scores by ``model``, if any."""
+    entry = _entry(model, folder)
+    return next((root / entry for root in (ARCHIVE, _cache()) if (root / entry).exists()), None)
+
+
+def is_cached(model: AssemblyModel, folder) -> bool:
+    """Whether :func:`cached_keyframe_scores` would load ``folder``'s scores, not compute them."""
+    return _stored(model, folder) is not None
 
 
 def archive(cache: Path | None = None, into: Path = ARCHIVE) -> list[Path]:

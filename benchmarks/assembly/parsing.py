@@ -50,7 +50,9 @@ any decode at any G. Each video's scores are cached as soon as they are computed
 (``_scores.py``), so an interrupted run resumes where it stopped (``register_s_per_keyframe``
 is from the timings stored with the scores, whichever run computed them).
 ``python -m benchmarks.assembly.parsing --kinds controlled`` runs Table 1 alone; ``--limit N``
-decodes only the first N videos of each table.
+decodes only the first N videos of each table; ``--shard K/N`` only fills the score cache with
+every N-th video from K, so that N processes (one per core) score the sets in parallel
+(:func:`fill_scores`) before a run that decodes them all from the cache.
 """
 
 from __future__ import annotations
@@ -58,12 +60,13 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from typing import NamedTuple
 
 import jax
 import numpy as np
 from tqdm import tqdm
 
-from benchmarks.assembly._scores import cached_keyframe_scores
+from benchmarks.assembly._scores import cached_keyframe_scores, is_cached
 from benchmarks.assembly._videos import cache_root, open_set, video_set
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
@@ -80,6 +83,68 @@ PRUNE_GRID = (0.0, 1e-300, 1e-200, 1e-100, 1e-50, 1e-20, 1e-10, 1e-5, 1e-2, 0.5)
 #: The rows of Tables 1-2: ``combined`` with the cross-validated depth weight, ``combined_sum``
 #: the paper's sum (module docstring).
 ROWS = ("rgb", "depth", "combined", "combined_sum")
+
+
+class _Setup(NamedTuple):
+    """The video sets, the child scripts, the settings and the two trained models of :func:`run`."""
+
+    controlled: list
+    child: list
+    scripts: list
+    settings: ParserSettings
+    key: jax.Array
+    full: AssemblyModel  #: trained on all 145 child sequences (Table 2's scorer, union space)
+    table1_model: AssemblyModel  #: the same without transition smoothing (Table 1)
+
+
+def _check_parallax(parallax) -> None:
+    if not isinstance(parallax, bool):  # before any video set is written
+        raise ValueError(f"parallax: expected a bool, got {parallax!r}")
+
+
+def _setup(quick: bool, parallax: bool) -> _Setup:
+    """Write the sets if missing, and train the models that score them (module docstring)."""
+    size = QUICK if quick else FULL
+    # registration compiles once per (grid size, template and segment capacity, channels):
+    # keep the compiled code beside the cached scores, for resumed runs and the other table
+    jax.config.update("jax_compilation_cache_dir", str(cache_root() / "xla"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    controlled = open_set(video_set("controlled", size["controlled"], CONTROLLED_SEED, quick=quick))
+    child = open_set(video_set("child", size["child"], CHILD_SEED, quick=quick))
+    plans = [video_plan(i, CHILD_SEED) for i in range(size["child"], size["child_sequences"])]
+    scripts = [state_sequence(target, "child", seed) for target, seed in plans]
+    settings = ParserSettings(num_rotations=size["num_rotations"], parallax=parallax)
+    key = jax.random.key(0)
+    full = AssemblyModel.train(child, key, settings=settings, sequences=scripts)
+    table1_model = AssemblyModel.train(
+        child, key, settings=settings, classifier=full.classifier, sequences=scripts,
+        smoothing="none",
+    )  # fmt: skip
+    return _Setup(controlled, child, scripts, settings, key, full, table1_model)
+
+
+def fill_scores(shard: int, shards: int, *, quick: bool = False, parallax: bool = True) -> int:
+    """Compute the missing cached scores of the videos ``k`` with ``k % shards == shard`` of both
+    sets, without decoding; returns how many videos were scored.
+
+    ``shards`` processes with ``shard = 0 .. shards - 1`` fill the score cache in parallel
+    (each video is one process's work, written atomically when done), so that :func:`run`
+    then loads every video from it. The scores are those :func:`run` would compute: the same
+    models and the same key (``_scores.py``).
+    """
+    if not (isinstance(shards, int) and shards >= 1):
+        raise ValueError(f"shards: expected a positive int, got {shards!r}")
+    if not (isinstance(shard, int) and 0 <= shard < shards):
+        raise ValueError(f"shard: expected an int in [0, {shards}), got {shard!r}")
+    _check_parallax(parallax)
+    setup = _setup(quick, parallax)
+    work = [(setup.table1_model, f) for f in setup.controlled[shard::shards]]
+    work += [(setup.full, f) for f in setup.child[shard::shards]]
+    computed = 0
+    for model, folder in tqdm(work, desc=f"shard {shard}/{shards}", unit="video", miniters=1):
+        computed += not is_cached(model, folder)
+        cached_keyframe_scores(model, folder)
+    return computed
 
 
 def _truth(folder) -> list:
@@ -179,26 +244,10 @@ def run(
     for kind in kinds:
         if kind not in ("controlled", "child"):
             raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
-    if not isinstance(parallax, bool):  # before any video set is written
-        raise ValueError(f"parallax: expected a bool, got {parallax!r}")
-    size = QUICK if quick else FULL
+    _check_parallax(parallax)
     start = time.perf_counter()
-    # registration compiles once per (grid size, template and segment capacity, channels):
-    # keep the compiled code beside the cached scores, for resumed runs and the other table
-    jax.config.update("jax_compilation_cache_dir", str(cache_root() / "xla"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    controlled = open_set(video_set("controlled", size["controlled"], CONTROLLED_SEED, quick=quick))
-    child = open_set(video_set("child", size["child"], CHILD_SEED, quick=quick))
-    plans = [video_plan(i, CHILD_SEED) for i in range(size["child"], size["child_sequences"])]
-    scripts = [state_sequence(target, "child", seed) for target, seed in plans]
-    settings = ParserSettings(num_rotations=size["num_rotations"], parallax=parallax)
-    key = jax.random.key(0)
-    full = AssemblyModel.train(child, key, settings=settings, sequences=scripts)
+    controlled, child, scripts, settings, key, full, table1_model = _setup(quick, parallax)
     union = full.space
-    table1_model = AssemblyModel.train(
-        child, key, settings=settings, classifier=full.classifier, sequences=scripts,
-        smoothing="none",
-    )  # fmt: skip
     evaluated = {"controlled": controlled[:limit], "child": child[:limit]}
 
     def train_without(held_out: set[int]) -> AssemblyModel:
@@ -299,7 +348,23 @@ if __name__ == "__main__":
         "--no-parallax: eq. 7's single rigid motion, as the paper)",
     )
     cli.add_argument("--json", help="write the result here")
+    cli.add_argument(
+        "--shard",
+        metavar="K/N",
+        help="only fill the score cache, for the videos k with k %% N == K (N parallel workers; "
+        "a later run without --shard decodes from the cache)",
+    )
     options = cli.parse_args()
+    if options.shard:
+        try:
+            shard, shards = (int(part) for part in options.shard.split("/"))
+        except ValueError:
+            cli.error(f"--shard: expected K/N with integers K and N, got {options.shard!r}")
+        if not 0 <= shard < shards:
+            cli.error(f"--shard: expected 0 <= K < N, got {options.shard!r}")
+        computed = fill_scores(shard, shards, quick=options.quick, parallax=options.parallax)
+        print(f"shard {shard}/{shards}: {computed} videos scored")
+        raise SystemExit(0)
     out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit,
               parallax=options.parallax)  # fmt: skip
     print(json.dumps(out, indent=2))

@@ -4,7 +4,7 @@ import jax
 import numpy as np
 import pytest
 
-from benchmarks.assembly import _scores
+from benchmarks.assembly import _scores, parsing
 from jaxpose.methods import assembly_parser as ap
 from jaxpose.synth.block_video_io import read_block_video
 from jaxpose.synth.blocks import VideoConfig, build_video, save_video
@@ -27,7 +27,9 @@ def test_scores_are_written_once_and_read_back(tiny, tmp_path, monkeypatch):
     model, folder = tiny
     monkeypatch.setenv("JAXPOSE_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(_scores, "ARCHIVE", tmp_path / "archive")
+    assert not _scores.is_cached(model, folder)
     first = _scores.cached_keyframe_scores(model, folder)
+    assert _scores.is_cached(model, folder)
     written = list(tmp_path.rglob("*.npz"))
     assert [p.name for p in written] == ["video_000.npz"]
     assert written[0].parent.name == "controlled-n1-seed0"
@@ -53,6 +55,23 @@ def test_scores_are_written_once_and_read_back(tiny, tmp_path, monkeypatch):
         path.unlink()
     archived = _scores.cached_keyframe_scores(model, folder)
     np.testing.assert_array_equal(archived["rgb"].log_lik, first["rgb"].log_lik)
+
+
+def test_shards_fill_the_cache_with_disjoint_videos(tiny, tmp_path, monkeypatch):
+    model, folder = tiny
+    monkeypatch.setenv("JAXPOSE_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(_scores, "ARCHIVE", tmp_path / "archive")
+    # the two models of the benchmark, here both the tiny one; one controlled video only
+    setup = parsing._Setup([folder], [], [], ap.QUICK_SETTINGS, jax.random.key(0), model, model)
+    monkeypatch.setattr(parsing, "_setup", lambda quick, parallax: setup)
+    assert parsing.fill_scores(1, 2) == 0  # video 0 is shard 0's
+    assert not _scores.is_cached(model, folder)
+    assert parsing.fill_scores(0, 2) == 1
+    assert _scores.is_cached(model, folder)
+    assert parsing.fill_scores(0, 2) == 0  # already cached: nothing scored again
+    for shard, shards in ((2, 2), (-1, 2), (0, 0), (0, 1.5)):
+        with pytest.raises(ValueError, match="shard"):
+            parsing.fill_scores(shard, shards)
 
 
 def test_archiving_drops_the_entries_of_other_code(tmp_path, monkeypatch):
