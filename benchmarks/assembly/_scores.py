@@ -24,11 +24,14 @@ part of the set's cache, which is a deterministic function of its name (``_video
 from __future__ import annotations
 
 import ast
+import contextlib
 import functools
 import hashlib
 import importlib.util
+import os
 import pickle
 import shutil
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -208,6 +211,53 @@ def _stored(model: AssemblyModel, folder) -> Path | None:
 def is_cached(model: AssemblyModel, folder) -> bool:
     """Whether :func:`cached_keyframe_scores` would load ``folder``'s scores, not compute them."""
     return _stored(model, folder) is not None
+
+
+def _holder_runs(claim: Path) -> bool:
+    """Whether the process whose pid ``claim`` holds still runs on this machine (a claim not
+    yet written, or unreadable, counts as held: its worker has just created it)."""
+    try:
+        pid = int(claim.read_text())
+    except (OSError, ValueError):
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def claim(model: AssemblyModel, folder) -> Iterator[bool]:
+    """Claim the scoring of ``folder`` by ``model`` for this process, for the duration of the
+    ``with`` block; yields whether the claim is this process's.
+
+    The claim is a file ``<video>.claim`` beside the cache entry, created exclusively
+    (``O_EXCL``) and holding the pid, removed when the block ends; a claim left by a process
+    that no longer runs (a killed worker) is taken over. Workers that skip the videos they
+    cannot claim share the sets without scoring a video twice (at worst, twice: two workers
+    taking over the same stale claim at once; the cache entry is written atomically either way).
+    """
+    path = _cache() / _entry(model, folder).with_suffix(".claim")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for _ in range(2):
+        try:
+            descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            if _holder_runs(path):
+                break
+            path.unlink(missing_ok=True)
+            continue
+        with os.fdopen(descriptor, "w") as file:
+            file.write(str(os.getpid()))
+        try:
+            yield True
+        finally:
+            path.unlink(missing_ok=True)
+        return
+    yield False
 
 
 def archive(cache: Path | None = None, into: Path = ARCHIVE) -> list[Path]:

@@ -50,9 +50,9 @@ any decode at any G. Each video's scores are cached as soon as they are computed
 (``_scores.py``), so an interrupted run resumes where it stopped (``register_s_per_keyframe``
 is from the timings stored with the scores, whichever run computed them).
 ``python -m benchmarks.assembly.parsing --kinds controlled`` runs Table 1 alone; ``--limit N``
-decodes only the first N videos of each table; ``--shard K/N`` only fills the score cache with
-every N-th video from K, so that N processes (one per core) score the sets in parallel
-(:func:`fill_scores`) before a run that decodes them all from the cache.
+decodes only the first N videos of each table; ``--fill`` only fills the score cache, taking the
+videos that no other ``--fill`` worker has claimed, so that N processes (one per core) score the
+sets in parallel (:func:`fill_scores`) before a run that decodes them all from the cache.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from benchmarks.assembly._scores import cached_keyframe_scores, is_cached
+from benchmarks.assembly._scores import cached_keyframe_scores, claim, is_cached
 from benchmarks.assembly._videos import cache_root, open_set, video_set
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
@@ -123,27 +123,29 @@ def _setup(quick: bool, parallax: bool) -> _Setup:
     return _Setup(controlled, child, scripts, settings, key, full, table1_model)
 
 
-def fill_scores(shard: int, shards: int, *, quick: bool = False, parallax: bool = True) -> int:
-    """Compute the missing cached scores of the videos ``k`` with ``k % shards == shard`` of both
-    sets, without decoding; returns how many videos were scored.
+def fill_scores(*, quick: bool = False, parallax: bool = True) -> int:
+    """Compute the cached scores of every video of both sets that is neither stored nor claimed
+    by another running worker, without decoding; returns how many videos this process scored.
 
-    ``shards`` processes with ``shard = 0 .. shards - 1`` fill the score cache in parallel
-    (each video is one process's work, written atomically when done), so that :func:`run`
-    then loads every video from it. The scores are those :func:`run` would compute: the same
-    models and the same key (``_scores.py``).
+    Worker processes started side by side (one per core) share the sets: each takes the next
+    video that nobody has stored or claimed (``_scores.claim``), so they finish together
+    whatever the videos' lengths, and :func:`run` then loads every video from the cache. The
+    scores are those :func:`run` would compute: the same models and the same key
+    (``_scores.py``).
     """
-    if not (isinstance(shards, int) and shards >= 1):
-        raise ValueError(f"shards: expected a positive int, got {shards!r}")
-    if not (isinstance(shard, int) and 0 <= shard < shards):
-        raise ValueError(f"shard: expected an int in [0, {shards}), got {shard!r}")
     _check_parallax(parallax)
     setup = _setup(quick, parallax)
-    work = [(setup.table1_model, f) for f in setup.controlled[shard::shards]]
-    work += [(setup.full, f) for f in setup.child[shard::shards]]
+    work = [(setup.table1_model, f) for f in setup.controlled]
+    work += [(setup.full, f) for f in setup.child]
     computed = 0
-    for model, folder in tqdm(work, desc=f"shard {shard}/{shards}", unit="video", miniters=1):
-        computed += not is_cached(model, folder)
-        cached_keyframe_scores(model, folder)
+    for model, folder in tqdm(work, desc="fill scores", unit="video", miniters=1):
+        if is_cached(model, folder):
+            continue
+        with claim(model, folder) as mine:
+            # stored in between by the worker whose claim just ended: nothing to do
+            if mine and not is_cached(model, folder):
+                cached_keyframe_scores(model, folder)
+                computed += 1
     return computed
 
 
@@ -349,21 +351,15 @@ if __name__ == "__main__":
     )
     cli.add_argument("--json", help="write the result here")
     cli.add_argument(
-        "--shard",
-        metavar="K/N",
-        help="only fill the score cache, for the videos k with k %% N == K (N parallel workers; "
-        "a later run without --shard decodes from the cache)",
+        "--fill",
+        action="store_true",
+        help="only fill the score cache with the videos no other --fill worker has claimed "
+        "(one worker per core; a later run without --fill decodes from the cache)",
     )
     options = cli.parse_args()
-    if options.shard:
-        try:
-            shard, shards = (int(part) for part in options.shard.split("/"))
-        except ValueError:
-            cli.error(f"--shard: expected K/N with integers K and N, got {options.shard!r}")
-        if not 0 <= shard < shards:
-            cli.error(f"--shard: expected 0 <= K < N, got {options.shard!r}")
-        computed = fill_scores(shard, shards, quick=options.quick, parallax=options.parallax)
-        print(f"shard {shard}/{shards}: {computed} videos scored")
+    if options.fill:
+        computed = fill_scores(quick=options.quick, parallax=options.parallax)
+        print(f"fill: {computed} videos scored by this worker")
         raise SystemExit(0)
     out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit,
               parallax=options.parallax)  # fmt: skip

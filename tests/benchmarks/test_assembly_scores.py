@@ -1,5 +1,9 @@
 """The parsing benchmark's per-video score cache (benchmarks/assembly/_scores.py)."""
 
+import os
+import subprocess
+import sys
+
 import jax
 import numpy as np
 import pytest
@@ -57,21 +61,43 @@ def test_scores_are_written_once_and_read_back(tiny, tmp_path, monkeypatch):
     np.testing.assert_array_equal(archived["rgb"].log_lik, first["rgb"].log_lik)
 
 
-def test_shards_fill_the_cache_with_disjoint_videos(tiny, tmp_path, monkeypatch):
+def _dead_pid() -> int:
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_a_claim_is_exclusive_while_its_process_runs(tiny, tmp_path, monkeypatch):
+    model, folder = tiny
+    monkeypatch.setenv("JAXPOSE_CACHE", str(tmp_path / "cache"))
+    with _scores.claim(model, folder) as first, _scores.claim(model, folder) as second:
+        claims = list((tmp_path / "cache").rglob("*.claim"))
+        assert (first, second) == (True, False)
+        assert [c.read_text() for c in claims] == [str(os.getpid())]
+    assert not list((tmp_path / "cache").rglob("*.claim"))  # released
+    claims[0].write_text(str(_dead_pid()))  # left by a killed worker: taken over
+    with _scores.claim(model, folder) as third:
+        assert third and claims[0].read_text() == str(os.getpid())
+
+
+def test_fill_scores_skips_videos_claimed_by_a_running_worker(tiny, tmp_path, monkeypatch):
     model, folder = tiny
     monkeypatch.setenv("JAXPOSE_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(_scores, "ARCHIVE", tmp_path / "archive")
     # the two models of the benchmark, here both the tiny one; one controlled video only
     setup = parsing._Setup([folder], [], [], ap.QUICK_SETTINGS, jax.random.key(0), model, model)
     monkeypatch.setattr(parsing, "_setup", lambda quick, parallax: setup)
-    assert parsing.fill_scores(1, 2) == 0  # video 0 is shard 0's
-    assert not _scores.is_cached(model, folder)
-    assert parsing.fill_scores(0, 2) == 1
-    assert _scores.is_cached(model, folder)
-    assert parsing.fill_scores(0, 2) == 0  # already cached: nothing scored again
-    for shard, shards in ((2, 2), (-1, 2), (0, 0), (0, 1.5)):
-        with pytest.raises(ValueError, match="shard"):
-            parsing.fill_scores(shard, shards)
+    claim = _scores._cache() / _scores._entry(model, folder).with_suffix(".claim")
+    claim.parent.mkdir(parents=True)
+    claim.write_text(str(os.getppid()))  # another worker, still running
+    assert parsing.fill_scores() == 0
+    assert not _scores.is_cached(model, folder) and claim.exists()
+    claim.write_text(str(_dead_pid()))
+    assert parsing.fill_scores() == 1
+    assert _scores.is_cached(model, folder) and not claim.exists()
+    assert parsing.fill_scores() == 0  # already cached: nothing scored again
+    with pytest.raises(ValueError, match="parallax"):
+        parsing.fill_scores(parallax="yes")
 
 
 def test_archiving_drops_the_entries_of_other_code(tmp_path, monkeypatch):
