@@ -224,8 +224,8 @@ def _holder_runs(claim: Path) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except PermissionError:  # another user's process
-        return True
+    except PermissionError:  # another user's process: it runs
+        pass
     return True
 
 
@@ -242,22 +242,19 @@ def claim(model: AssemblyModel, folder) -> Iterator[bool]:
     """
     path = _cache() / _entry(model, folder).with_suffix(".claim")
     path.parent.mkdir(parents=True, exist_ok=True)
-    for _ in range(2):
-        try:
-            descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            if _holder_runs(path):
-                break
-            path.unlink(missing_ok=True)
-            continue
-        with os.fdopen(descriptor, "w") as file:
-            file.write(str(os.getpid()))
-        try:
-            yield True
-        finally:
-            path.unlink(missing_ok=True)
+    if path.exists() and not _holder_runs(path):
+        path.unlink(missing_ok=True)  # left by a killed worker
+    try:
+        descriptor = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        yield False
         return
-    yield False
+    with os.fdopen(descriptor, "w") as file:
+        file.write(str(os.getpid()))
+    try:
+        yield True
+    finally:
+        path.unlink(missing_ok=True)
 
 
 def archive(cache: Path | None = None, into: Path = ARCHIVE) -> list[Path]:

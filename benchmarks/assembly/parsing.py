@@ -128,10 +128,10 @@ def fill_scores(*, quick: bool = False, parallax: bool = True) -> int:
     by another running worker, without decoding; returns how many videos this process scored.
 
     Worker processes started side by side (one per core) share the sets: each takes the next
-    video that nobody has stored or claimed (``_scores.claim``), so they finish together
-    whatever the videos' lengths, and :func:`run` then loads every video from the cache. The
-    scores are those :func:`run` would compute: the same models and the same key
-    (``_scores.py``).
+    video that nobody has stored or claimed (``_scores.claim``), so they finish within a
+    video of each other whatever the videos' lengths, and :func:`run` then loads every video
+    from the cache. The scores are those :func:`run` would compute: the same models and the
+    same key (``_scores.py``).
     """
     _check_parallax(parallax)
     setup = _setup(quick, parallax)
