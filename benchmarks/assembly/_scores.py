@@ -213,20 +213,43 @@ def is_cached(model: AssemblyModel, folder) -> bool:
     return _stored(model, folder) is not None
 
 
+def process_identity(pid: int) -> str | None:
+    """``"<pid> <boot id> <start time>"`` of the running process ``pid``, ``None`` if none runs.
+
+    A pid alone does not name a process for long: a worker killed when a session ends leaves
+    its pid free, and on a machine that is kept, an unrelated later process may get it. The
+    boot id (``/proc/sys/kernel/random/boot_id``) and the process's start time (clock ticks
+    since boot, field 22 of ``/proc/<pid>/stat``) tell them apart. Without procfs (not Linux)
+    the identity is the pid alone.
+    """
+    proc = Path("/proc")
+    if not (proc / "self" / "stat").exists():
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return None
+        except PermissionError:  # another user's process: it runs
+            pass
+        return str(pid)
+    try:
+        stat = (proc / str(pid) / "stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    boot = (proc / "sys" / "kernel" / "random" / "boot_id").read_text().strip()
+    start = stat.rsplit(")", 1)[1].split()[19]  # after "pid (comm)", field 3 is index 0
+    return f"{pid} {boot} {start}"
+
+
 def _holder_runs(claim: Path) -> bool:
-    """Whether the process whose pid ``claim`` holds still runs on this machine (a claim not
-    yet written, or unreadable, counts as held: its worker has just created it)."""
+    """Whether the process that wrote ``claim`` still runs (the same pid, boot and start time:
+    :func:`process_identity`); a claim not yet written, or unreadable, counts as held: its
+    worker has just created it."""
     try:
-        pid = int(claim.read_text())
-    except (OSError, ValueError):
+        holder = claim.read_text()
+        pid = int(holder.split()[0])
+    except (OSError, ValueError, IndexError):
         return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process: it runs
-        pass
-    return True
+    return process_identity(pid) == holder
 
 
 @contextlib.contextmanager
@@ -235,8 +258,9 @@ def claim(model: AssemblyModel, folder) -> Iterator[bool]:
     ``with`` block; yields whether the claim is this process's.
 
     The claim is a file ``<video>.claim`` beside the cache entry, created exclusively
-    (``O_EXCL``) and holding the pid, removed when the block ends; a claim left by a process
-    that no longer runs (a killed worker) is taken over. Workers that skip the videos they
+    (``O_EXCL``) and holding the process's :func:`process_identity`, removed when the block
+    ends; a claim left by a process that no longer runs (a killed worker, even when its pid
+    has since been given to another process) is taken over. Workers that skip the videos they
     cannot claim share the sets without scoring a video twice (at worst, twice: two workers
     taking over the same stale claim at once; the cache entry is written atomically either way).
     """
@@ -250,7 +274,7 @@ def claim(model: AssemblyModel, folder) -> Iterator[bool]:
         yield False
         return
     with os.fdopen(descriptor, "w") as file:
-        file.write(str(os.getpid()))
+        file.write(process_identity(os.getpid()))
     try:
         yield True
     finally:

@@ -73,11 +73,34 @@ def test_a_claim_is_exclusive_while_its_process_runs(tiny, tmp_path, monkeypatch
     with _scores.claim(model, folder) as first, _scores.claim(model, folder) as second:
         claims = list((tmp_path / "cache").rglob("*.claim"))
         assert (first, second) == (True, False)
-        assert [c.read_text() for c in claims] == [str(os.getpid())]
+        assert [c.read_text() for c in claims] == [_scores.process_identity(os.getpid())]
     assert not list((tmp_path / "cache").rglob("*.claim"))  # released
     claims[0].write_text(str(_dead_pid()))  # left by a killed worker: taken over
     with _scores.claim(model, folder) as third:
-        assert third and claims[0].read_text() == str(os.getpid())
+        assert third and claims[0].read_text() == _scores.process_identity(os.getpid())
+    # left by a killed worker whose pid now belongs to another process (here: this one, with
+    # another start time): taken over too
+    pid, boot, start = _scores.process_identity(os.getpid()).split()
+    claims[0].write_text(f"{pid} {boot} {int(start) + 1}")
+    with _scores.claim(model, folder) as fourth:
+        assert fourth
+
+
+def test_process_identity_names_a_running_process_by_boot_and_start_time():
+    identity = _scores.process_identity(os.getpid())
+    assert identity == _scores.process_identity(os.getpid())  # stable while the process runs
+    assert identity.split()[0] == str(os.getpid())
+    assert _scores.process_identity(_dead_pid()) is None
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        other = _scores.process_identity(child.pid)
+        assert other is not None and other != identity
+        if len(identity.split()) == 3:  # procfs: the same boot, a start time of its own
+            assert other.split()[1] == identity.split()[1]
+            assert int(other.split()[2]) >= int(identity.split()[2])
+    finally:
+        child.kill()
+        child.wait()
 
 
 def test_fill_scores_skips_videos_claimed_by_a_running_worker(tiny, tmp_path, monkeypatch):
@@ -89,7 +112,7 @@ def test_fill_scores_skips_videos_claimed_by_a_running_worker(tiny, tmp_path, mo
     monkeypatch.setattr(parsing, "_setup", lambda quick, parallax: setup)
     claim = _scores._cache() / _scores._entry(model, folder).with_suffix(".claim")
     claim.parent.mkdir(parents=True)
-    claim.write_text(str(os.getppid()))  # another worker, still running
+    claim.write_text(_scores.process_identity(os.getppid()))  # another worker, still running
     assert parsing.fill_scores() == 0
     assert not _scores.is_cached(model, folder) and claim.exists()
     claim.write_text(str(_dead_pid()))
