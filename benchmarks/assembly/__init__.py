@@ -6,7 +6,9 @@ Parts, each a module with ``run(quick: bool)``:
                   reported under ``registration``
     parsing       Tables 1-2 (``controlled``, ``child``: rgb / depth / combined /
                   combined_sum block, edge and state metrics), Fig. 8 (``pruning``), the
-                  depth weights of ``combined`` (``fusion``), ``n_states`` and ``data``;
+                  depth weights of ``combined`` (``fusion``), the keyframes whose true state
+                  is outside the decoding model's space (``unseen_states``), ``n_states`` and
+                  ``data``;
                   reported at the top level
 """
 

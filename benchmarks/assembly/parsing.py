@@ -25,6 +25,10 @@ Protocol (sec. 6.1):
   videos, in percent;
 * Fig. 8 (``pruning``): the same decodes for a sweep of the pruning coefficient G, with the
   mean share of the state space in the hypothesis sets (``visited_frac``).
+* ``unseen_states``: the rgb decodes at G = 0 with their keyframes split by whether the true
+  state is in the decoding model's state space (:func:`seen_split`): in Table 2 a state that only
+  the held-out video reaches is in no fold's space, so those keyframes cannot be right at the
+  state level.
 
 Combined RGB-D (``jaxpose.methods.assembly_fusion``): ``combined_sum`` is the paper's sum of the
 RGB and depth log-likelihoods (sec. 5.3.2), ``combined`` the sum with the depth term weighted by
@@ -68,7 +72,7 @@ from tqdm import tqdm
 
 from benchmarks.assembly._scores import cached_keyframe_scores, claim, is_cached
 from benchmarks.assembly._videos import cache_root, open_set, video_set
-from jaxpose.eval.assembly_metrics import macro_average, video_metrics
+from jaxpose.eval.assembly_metrics import frame_counts, macro_average, video_metrics
 from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
 from jaxpose.methods.assembly_parser import AssemblyModel, ParserSettings, VideoScores, decode
 from jaxpose.synth.blocks import state_sequence, video_plan
@@ -169,6 +173,41 @@ def _evaluate(decodes, truths, prune: float) -> tuple[dict, float]:
         per_video.append(video_metrics(result.states, truth))
         visited.append(result.visited_fraction)
     return _percent(macro_average(per_video)), float(np.mean(visited))
+
+
+def seen_split(preds, truths, spaces) -> dict:
+    """Keyframe-pooled state accuracy and edge precision (percent), split by whether each
+    keyframe's true state is *seen*, i.e. in the state space of the model that decoded it.
+
+    The state spaces are the states of the training sequences (sec. 5.3.2), so a keyframe whose
+    true state only the held-out video reaches is *unseen*: no decode can get it right at the
+    state level, and its edges come from the nearest seen state. The split shows how much of a
+    table's error is the closed state space rather than the observation model.
+
+    Args:
+        preds: per video, the decoded state of each keyframe.
+        truths: per video, the annotated state of the same keyframes.
+        spaces: per video, the states of the decoding model's space.
+
+    Returns:
+        ``{"seen": {...}, "unseen": {...}}``, each with ``keyframes`` (count), ``state_acc``
+        (exactly right keyframes) and ``edge_prec`` (sum TP / sum (TP + FP) over its keyframes,
+        unordered block pairs as in ``jaxpose.eval.assembly_metrics``); a ratio over no
+        keyframe or no predicted pair is None.
+    """
+    pooled = {group: np.zeros(4, np.int64) for group in ("seen", "unseen")}  # n, right, tp, fp
+    for pred, truth, space in zip(preds, truths, spaces, strict=True):
+        edges = frame_counts(pred, truth)["edge"]
+        known = set(space)
+        for t, (p, s) in enumerate(zip(pred, truth, strict=True)):
+            pooled["seen" if s in known else "unseen"] += (1, p == s, edges.tp[t], edges.fp[t])
+
+    def percent(num, den):
+        return 100.0 * float(num) / float(den) if den else None
+
+    return {group: {"keyframes": int(n), "state_acc": percent(right, n),
+                    "edge_prec": percent(tp, tp + fp)}
+            for group, (n, right, tp, fp) in pooled.items()}  # fmt: skip
 
 
 def _score_all(model: AssemblyModel, folders, desc: str) -> tuple[list[dict], float, int]:
@@ -299,6 +338,13 @@ def run(
                 {"G": prune, "state_acc": metrics["state_acc"], "edge_acc": metrics["edge_acc"],
                  "visited_frac": visited}
             )  # fmt: skip
+    result["unseen_states"] = {}
+    for kind in kinds:
+        pairs = decodes(kind, "rgb")
+        preds = [decode(model, s, prune=0.0).states for model, s in pairs]
+        result["unseen_states"][kind] = seen_split(
+            preds, truths[kind], [model.space.states for model, _ in pairs]
+        )
     result["fusion"] = {
         "depth_weights": list(DEPTH_WEIGHTS),
         "controlled": weights["controlled"],

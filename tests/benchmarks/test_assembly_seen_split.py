@@ -1,0 +1,41 @@
+"""The parsing benchmark's split of keyframes by seen / unseen true state (``seen_split``).
+
+Reference: a small two-video case counted by hand (blocks, unordered pairs, exact states).
+"""
+
+import pytest
+
+from benchmarks.assembly.parsing import seen_split
+from jaxpose.assembly.state import EMPTY, EdgeLabel, connect
+
+R2, G2, B2, Y2 = range(4)
+ON_TOP = EdgeLabel(0, 0)
+RG = connect(EMPTY, R2, G2, ON_TOP)  # one pair {R2, G2}
+RGB = connect(RG, G2, B2, ON_TOP)  # pairs {R2, G2}, {G2, B2}
+BY = connect(EMPTY, B2, Y2, ON_TOP)  # one pair {B2, Y2}
+PILLARS = connect(RG, B2, Y2, ON_TOP)  # pairs {R2, G2}, {B2, Y2}
+
+
+def test_keyframes_are_pooled_by_whether_their_truth_is_in_the_space():
+    preds = [[EMPTY, RG, RG], [PILLARS, EMPTY]]
+    truths = [[EMPTY, RG, RGB], [BY, EMPTY]]
+    spaces = [[EMPTY, RG], [EMPTY, PILLARS]]
+    got = seen_split(preds, truths, spaces)
+    # seen: EMPTY/EMPTY, RG/RG, EMPTY/EMPTY: all right; one predicted pair, right
+    assert got["seen"] == {"keyframes": 3, "state_acc": 100.0, "edge_prec": 100.0}
+    # unseen: RGB decoded as RG (pair right, one missed: no false pair), BY decoded as
+    # PILLARS ({B2, Y2} right, {R2, G2} false): 2 TP, 1 FP, no exact state
+    assert got["unseen"]["keyframes"] == 2
+    assert got["unseen"]["state_acc"] == 0.0
+    assert got["unseen"]["edge_prec"] == pytest.approx(200.0 / 3.0)
+
+
+def test_a_group_without_keyframes_or_predicted_pairs_has_no_ratio():
+    got = seen_split([[EMPTY]], [[EMPTY]], [[EMPTY]])
+    assert got["seen"] == {"keyframes": 1, "state_acc": 100.0, "edge_prec": None}
+    assert got["unseen"] == {"keyframes": 0, "state_acc": None, "edge_prec": None}
+
+
+def test_videos_must_align():
+    with pytest.raises(ValueError):
+        seen_split([[EMPTY]], [[EMPTY], [EMPTY]], [[EMPTY]])
