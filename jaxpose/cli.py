@@ -21,12 +21,41 @@ EXIT_BAD_INPUT = 2
 
 @dataclass(frozen=True)
 class System:
-    """One of the four re-implemented systems and where it stands."""
+    """One of the four re-implemented systems and where it stands.
+
+    ``scene``, for a system that has landed, runs it on its built-in scene and returns a one-line
+    result for ``jaxpose demo``; ``None`` for a planned one.
+    """
 
     command: str
     paper: str
     title: str
     status: str
+    scene: Callable[[], str] | None = None
+
+
+def _assembly_scene() -> str:
+    """Paper 003 on its built-in scene: train on two test-world videos (``--demo``'s), parse the
+    third at its keyframes in RGB and score it against its ground truth (sec. 6.1)."""
+    import tempfile
+    from pathlib import Path
+
+    import jax
+
+    from jaxpose.eval.assembly_metrics import video_metrics
+    from jaxpose.methods import assembly_parser as parser
+    from jaxpose.synth.block_video_io import read_block_video
+
+    with tempfile.TemporaryDirectory(prefix="jaxpose-demo-") as scratch:
+        train, test = _assembly_demo_folders(Path(scratch))
+        model = parser.AssemblyModel.train(train, jax.random.key(0), settings=parser.QUICK_SETTINGS)
+        folder = read_block_video(test)
+        result = parser.parse_video(model, folder, frames="keyframes")
+        states, frame_states = folder.ground_truth_states(), folder.ground_truth()["frame_states"]
+        truth = [states[frame_states[int(f)]] for f in result.frames]
+    figures = video_metrics(result.states, truth)
+    return (f"{len(truth)} keyframes of a tower build: state acc {figures['state_acc']:.0%}, "
+            f"edge prec {figures['edge_prec']:.0%}")  # fmt: skip
 
 
 SYSTEMS: tuple[System, ...] = (
@@ -35,7 +64,7 @@ SYSTEMS: tuple[System, ...] = (
     System("multiview", "002", "multi-view 3D pose and body shape from visual hulls", "planned"),
     System(
         "assembly", "003", "block-assembly RGB-D video to state graphs",
-        "partial: jaxpose assembly --demo",
+        "available: jaxpose assembly", _assembly_scene,
     ),  # fmt: skip
 )
 
@@ -50,9 +79,14 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    rows = [(s.command, s.paper, s.title, s.status) for s in SYSTEMS]
+    rows = []
+    for system in SYSTEMS:
+        if system.scene is not None:
+            print(f"running {system.command} on its built-in scene ...", file=sys.stderr)
+        result = system.scene() if system.scene is not None else "-"
+        rows.append((system.command, system.paper, system.title, system.status, result))
     print(f"jaxpose {__version__}: systems on their built-in scenes")
-    print(format_table(("system", "paper", "what it estimates", "status"), rows))
+    print(format_table(("system", "paper", "what it estimates", "status", "built-in scene"), rows))
     return 0
 
 

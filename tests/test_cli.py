@@ -18,11 +18,18 @@ def test_help_lists_demo(capsys):
     assert "demo" in capsys.readouterr().out
 
 
-def test_demo_prints_every_system(capsys):
+@pytest.mark.xdist_group("assembly_programs")  # runs the parser: share its compiled programs
+def test_demo_runs_every_landed_system_on_its_scene(capsys):
     assert cli.main(["demo"]) == 0
-    out = capsys.readouterr().out
+    lines = capsys.readouterr().out.splitlines()
     for system in cli.SYSTEMS:
-        assert system.command in out and system.paper in out
+        (row,) = [line for line in lines if line.startswith(f"{system.command} ")]
+        assert system.paper in row
+        if system.scene is None:
+            assert row.rstrip().endswith(" -")
+    # the tower is built one block at a time and every keyframe decodes to its true state
+    (assembly,) = [line for line in lines if line.startswith("assembly ")]
+    assert "4 keyframes of a tower build: state acc 100%, edge prec 100%" in assembly
 
 
 @pytest.mark.parametrize("argv", [["no-such-command"], ["demo", "--no-such-flag"]])
@@ -42,8 +49,9 @@ def test_value_error_becomes_one_line(monkeypatch, capsys):
     assert err == "jaxpose demo: error: images: expected shape (H, W, 3), got (4,)"
 
 
-def test_console_script_runs():
-    proc = subprocess.run([sys.executable, "-m", "jaxpose.cli", "demo"],
-                          capture_output=True, text=True, check=False)
+def test_module_entry_point_runs():
+    # ``python -m jaxpose.cli`` reaches main(); the demo itself is tested above (it takes a minute)
+    proc = subprocess.run([sys.executable, "-m", "jaxpose.cli", "--version"],
+                          capture_output=True, text=True, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert "paper" in proc.stdout
+    assert proc.stdout.strip() == f"jaxpose {__version__}"
