@@ -42,7 +42,7 @@ def _assembly_scene() -> str:
 
     import jax
 
-    from jaxpose.eval.assembly_metrics import video_metrics
+    from jaxpose.eval.assembly_metrics import annotated_states, video_metrics
     from jaxpose.methods import assembly_parser as parser
     from jaxpose.synth.block_video_io import read_block_video
 
@@ -51,8 +51,7 @@ def _assembly_scene() -> str:
         model = parser.AssemblyModel.train(train, jax.random.key(0), settings=parser.QUICK_SETTINGS)
         folder = read_block_video(test)
         result = parser.parse_video(model, folder, frames="keyframes")
-        states, frame_states = folder.ground_truth_states(), folder.ground_truth()["frame_states"]
-        truth = [states[frame_states[int(f)]] for f in result.frames]
+        truth = annotated_states(folder, result.frames)
     figures = video_metrics(result.states, truth)
     return (f"{len(truth)} keyframes of a tower build: state acc {figures['state_acc']:.0%}, "
             f"edge prec {figures['edge_prec']:.0%}")  # fmt: skip
@@ -81,9 +80,10 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 def _demo(args: argparse.Namespace) -> int:
     rows = []
     for system in SYSTEMS:
+        result = "-"
         if system.scene is not None:
             print(f"running {system.command} on its built-in scene ...", file=sys.stderr)
-        result = system.scene() if system.scene is not None else "-"
+            result = system.scene()
         rows.append((system.command, system.paper, system.title, system.status, result))
     print(f"jaxpose {__version__}: systems on their built-in scenes")
     print(format_table(("system", "paper", "what it estimates", "status", "built-in scene"), rows))

@@ -72,7 +72,12 @@ from tqdm import tqdm
 
 from benchmarks.assembly._scores import cached_keyframe_scores, claim, is_cached
 from benchmarks.assembly._videos import cache_root, open_set, video_set
-from jaxpose.eval.assembly_metrics import frame_counts, macro_average, video_metrics
+from jaxpose.eval.assembly_metrics import (
+    annotated_states,
+    frame_counts,
+    macro_average,
+    video_metrics,
+)
 from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
 from jaxpose.methods.assembly_parser import AssemblyModel, ParserSettings, VideoScores, decode
 from jaxpose.synth.blocks import state_sequence, video_plan
@@ -155,24 +160,22 @@ def fill_scores(*, quick: bool = False, parallax: bool = True) -> int:
 
 def _truth(folder) -> list:
     """The annotated state at each keyframe of ``folder``."""
-    states = folder.ground_truth_states()
-    frame_states = folder.ground_truth()["frame_states"]
-    return [states[frame_states[f]] for f in folder.keyframes]
+    return annotated_states(folder, folder.keyframes)
 
 
 def _percent(metrics: dict) -> dict:
     return {k: (100.0 * v if not math.isnan(v) else None) for k, v in metrics.items()}
 
 
-def _evaluate(decodes, truths, prune: float) -> tuple[dict, float]:
-    """Macro-averaged metrics (percent) and mean visited fraction of ``(model, scores)``
-    pairs decoded with ``prune``."""
-    per_video, visited = [], []
-    for (model, scores), truth in zip(decodes, truths, strict=True):
-        result = decode(model, scores, prune=prune)
-        per_video.append(video_metrics(result.states, truth))
-        visited.append(result.visited_fraction)
-    return _percent(macro_average(per_video)), float(np.mean(visited))
+def _decode_all(decodes, prune: float) -> list:
+    """The ``decode`` result of each ``(model, scores)`` pair with ``prune``."""
+    return [decode(model, scores, prune=prune) for model, scores in decodes]
+
+
+def _evaluate(results, truths) -> tuple[dict, float]:
+    """Macro-averaged metrics (percent) and mean visited fraction of decode ``results``."""
+    per_video = [video_metrics(r.states, truth) for r, truth in zip(results, truths, strict=True)]
+    return _percent(macro_average(per_video)), float(np.mean([r.visited_fraction for r in results]))
 
 
 def seen_split(preds, truths, spaces) -> dict:
@@ -328,23 +331,23 @@ def run(
 
     result: dict = {kind: {} for kind in kinds}
     result["pruning"] = {kind: [] for kind in kinds}
+    result["unseen_states"] = {}
     for kind in kinds:
+        rgb = decodes(kind, "rgb")
+        exact = _decode_all(rgb, 0.0)  # the rgb row, G = 0 of the sweep and the unseen split
         for row in ROWS:
-            metrics, _ = _evaluate(decodes(kind, row), truths[kind], 0.0)
-            result[kind][row] = metrics
+            results = exact if row == "rgb" else _decode_all(decodes(kind, row), 0.0)
+            result[kind][row], _ = _evaluate(results, truths[kind])
+        result["unseen_states"][kind] = seen_split(
+            [r.states for r in exact], truths[kind], [model.space.states for model, _ in rgb]
+        )
         for prune in tqdm(PRUNE_GRID, desc=f"pruning {kind}", unit="G"):
-            metrics, visited = _evaluate(decodes(kind, "rgb"), truths[kind], prune)
+            results = exact if prune == 0.0 else _decode_all(rgb, prune)
+            metrics, visited = _evaluate(results, truths[kind])
             result["pruning"][kind].append(
                 {"G": prune, "state_acc": metrics["state_acc"], "edge_acc": metrics["edge_acc"],
                  "visited_frac": visited}
             )  # fmt: skip
-    result["unseen_states"] = {}
-    for kind in kinds:
-        pairs = decodes(kind, "rgb")
-        preds = [decode(model, s, prune=0.0).states for model, s in pairs]
-        result["unseen_states"][kind] = seen_split(
-            preds, truths[kind], [model.space.states for model, _ in pairs]
-        )
     result["fusion"] = {
         "depth_weights": list(DEPTH_WEIGHTS),
         "controlled": weights["controlled"],

@@ -76,7 +76,7 @@ rewarded with 1 nor punished with 0.
 All values are fractions in [0, 1] (the paper's tables are in percent).
 
 Public API:
-    LEVELS, METRICS, Counts, frame_counts, video_metrics, macro_average.
+    LEVELS, METRICS, Counts, annotated_states, frame_counts, video_metrics, macro_average.
 """
 
 from __future__ import annotations
@@ -325,3 +325,32 @@ def macro_average(per_video: Sequence[Mapping[str, float]]) -> dict[str, float]:
     sums = np.where(defined, values, 0.0).sum(axis=0)
     means = np.where(n_defined > 0, sums / np.maximum(n_defined, 1), np.nan)
     return {key: float(m) for key, m in zip(keys, means, strict=True)}
+
+
+def annotated_states(folder, frames: Sequence[int]) -> list[AssemblyState]:
+    """The annotated state at each of ``frames`` of a video folder, the truth scored above.
+
+    Args:
+        folder: a ``jaxpose.synth.block_video_io.BlockVideoFolder`` with ground truth
+            (``ground_truth.json``: ``frame_states`` indexes its ``states`` per frame).
+        frames: frame numbers, e.g. ``folder.keyframes`` or a parse's ``frames``.
+
+    Returns:
+        One :class:`AssemblyState` per frame, in the order of ``frames``.
+
+    Raises:
+        FileNotFoundError / ValueError: no or malformed ground truth, or a frame it does not
+            cover.
+    """
+    states = folder.ground_truth_states()
+    frame_states = folder.ground_truth()["frame_states"]
+    out = []
+    for f in frames:
+        f = int(f)
+        if not 0 <= f < len(frame_states):
+            raise ValueError(
+                f"frames: frame {f} is not annotated in {folder.root} "
+                f"(frame_states covers 0..{len(frame_states) - 1})"
+            )
+        out.append(states[frame_states[f]])
+    return out

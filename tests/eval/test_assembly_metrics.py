@@ -314,3 +314,30 @@ def test_bad_per_video():
         macro_average([{"a": "0.5"}])
     with pytest.raises(ValueError, match=r"per_video\[1\]: expected a mapping"):
         macro_average([{"a": 1.0}, 0.5])
+
+
+# ----------------------------------------------------------------------------- annotated states
+
+
+def test_annotated_states_are_the_written_videos_states(tmp_path):
+    from jaxpose.eval.assembly_metrics import annotated_states
+    from jaxpose.synth import blocks
+    from jaxpose.synth.block_video_io import read_block_video
+
+    config = blocks.VideoConfig(hold_frames=(4, 4), reach_frames=1)
+    video = blocks.build_video("pyramid", "controlled", 2, config=config)
+    folder = read_block_video(blocks.save_video(video, tmp_path / "v"))
+    frames = [*video.keyframes.tolist(), 0]
+    # reference: the in-memory video the folder was written from
+    assert annotated_states(folder, frames) == [video.states[video.frame_states[f]] for f in frames]
+    with pytest.raises(ValueError, match="frames: frame"):
+        annotated_states(folder, [len(video.frame_states)])
+    with pytest.raises(FileNotFoundError):
+        annotated_states(read_block_video(_unannotated(tmp_path)), [0])
+
+
+def _unannotated(tmp_path):
+    from jaxpose.synth.block_video_io import write_block_video
+
+    rgb = np.zeros((1, 240, 320, 3), np.uint8)
+    return write_block_video(tmp_path / "bare", rgb=rgb, depth_mm=np.full((1, 240, 320), 500.0))
