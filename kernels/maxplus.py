@@ -16,7 +16,7 @@ Kernels:
 
 The value and the argmax are separate kernels on purpose: on XLA:CPU a plain max-reduction over
 the source axis is vectorised while the (value, index) reduction behind ``jnp.argmax`` is not,
-and measured ~20x slower for S = 311; an argmax costs at least a max plus a second pass. The
+so an argmax costs at least a max plus a second pass and much more in practice. The
 sequential decoder therefore runs max-only steps and recovers back-pointers along the decoded
 path alone. Ties are broken towards the lowest source index (``jnp.argmax`` returns the first
 maximum). Reductions are folded into 8 partial results first (``_fold``) so that XLA:CPU can
@@ -49,9 +49,9 @@ def _fold(x: Array, combine, axis: int, folds: int = _FOLDS, min_size: int = 1) 
 
     The fold is elementwise and fuses into the reduction that follows, which then combines 8
     independent partial results per step: XLA:CPU otherwise emits one serial chain of vector
-    maxes (or mins) per output vector, bound by the instruction latency. Measured on CPU: the
-    dense step ~1.7x faster for S = 312 and ~3x for S = 48. Max and min are exact, so the
-    result equals the plain reduction.
+    maxes (or mins) per output vector, bound by the instruction latency (timings:
+    ``benchmarks/core/viterbi.py``). Max and min are exact, so the result equals the plain
+    reduction.
     """
     for _ in range(folds):
         half, odd = divmod(x.shape[axis], 2)
@@ -84,11 +84,9 @@ def maxplus_vecmat_columns(
 
     Returns ``best[j, n] = max_i delta[i, n] + log_transition[i, j]``. The batch is the
     minor (contiguous) axis, so the reduction over the sources combines whole rows of N
-    sequences: measured faster than ``jax.vmap(maxplus_vecmat)`` for 48 <= S <= 64 and
-    N >= 32 (see ``jaxpose.core.hmm``), slower otherwise. The source axis is folded up to 4
-    times but never below 3 rows: measured on CPU (T = 1000, N = 32), 3 rows of 16 at S = 48
-    took 12.3 ms vs 13.8 ms for 6 rows of 8, while folding S = 32 down to 2 rows took 21 ms vs
-    11 ms for 4 rows.
+    sequences: faster than ``jax.vmap(maxplus_vecmat)`` for small S and large N on CPU (the
+    crossover is in ``jaxpose.core.hmm``), slower otherwise. The source axis is folded up to 4
+    times but never below 3 rows (folding further was slower on CPU).
     """
     x = delta[:, None, :] + log_transition[:, :, None]
     return jnp.max(_fold(x, jnp.maximum, 0, _COLUMN_FOLDS, _COLUMN_MIN_ROWS), axis=0)
@@ -118,8 +116,8 @@ def first_argmax(x: Float[Array, "*shape"], axis: int = -1) -> Int[Array, "*rest
 
     Computed as a max-reduction followed by a min-reduction over the indices that attain it,
     both through :func:`_fold`: two reductions that XLA:CPU vectorises, where the single
-    (value, index) reduction behind ``jnp.argmax`` is scalar (measured ~2x faster on CPU in a
-    backtrack over 32 rows of 48). An all ``-inf`` slice gives 0, as ``jnp.argmax`` does.
+    (value, index) reduction behind ``jnp.argmax`` is scalar. An all ``-inf`` slice gives 0, as
+    ``jnp.argmax`` does.
     """
     axis = axis % x.ndim
     best = jnp.max(_fold(x, jnp.maximum, axis), axis=axis, keepdims=True)

@@ -44,7 +44,7 @@ from matplotlib.patches import Ellipse
 
 from jaxpose.body import anthropometry, clothing, elliptic, mocap, parts10, priors, shape, tapered
 from jaxpose.body.joints import JOINT_INDEX, SEMANTIC_JOINTS, joint_indices
-from jaxpose.core.geometry import OrthographicCamera
+from jaxpose.core.cameras import OrthographicCamera
 from jaxpose.synth import people, rig, shading
 
 QUICK = os.environ.get("JAXPOSE_QUICK") == "1"
@@ -382,7 +382,7 @@ caveat) and draws correlated parameter vectors from a two-factor model.
 so every body has the same vertices, 15 part labels, skinning weights and 73 landmarks (the
 "registered scan" population of paper 002 sec. 3). Below, three female and three male bodies
 are rendered with the test world's z-buffer rasteriser (`jaxpose.synth.shading.render_rgbd`)
-through an orthographic camera (`core.geometry.OrthographicCamera`, oriented with
+through an orthographic camera (`core.cameras.OrthographicCamera`, oriented with
 `synth.rig.look_at`), coloured by part label, each from the front and from its left side
 at one scale."""
 )

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-from jaxpose.core import GMM, gmm, hmm, mcmc
+from jaxpose.core import GMM, gmm, gmm_update, hmm, mcmc
 
 key = jax.random.key(0)"""),
     ("md", """## 1. A limb conditional p(x_i | x_j) (paper 000 section 2)
@@ -67,8 +67,8 @@ def likelihood(x):  # an observation that supports x ~ 1.3
 @jax.jit
 def iterate(model, key):
     samples, component = gmm.sample(model, key, 2000)
-    update = gmm.kl_update(model, samples, component, likelihood(samples))
-    return gmm.prune(update.gmm, 0.02)
+    update = gmm_update.kl_update(model, samples, component, likelihood(samples))
+    return gmm_update.prune(update.gmm, 0.02)
 
 model, history, entropy = prior, [prior.weights], [gmm.entropy(prior)]
 for k in jax.random.split(key, 8):

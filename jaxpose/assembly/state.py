@@ -13,7 +13,7 @@ level)``: b's centre is ``(16 dx, 16 dy)`` mm from a's, b is turned by ``turns``
 about z, and ``level = +1`` means b sits on top of a (translation ``z = +19.2`` mm), the only
 physical DUPLO connection. ``level = -1`` is the same relation written the other way (a on top
 of b): ``label.inverse()`` is the label of the edge b -> a. ``to_se3`` / ``from_se3`` convert to
-and from :class:`jaxpose.core.geometry.SE3` (from_se3 rounds to the lattice and refuses poses
+and from :class:`jaxpose.core.rigid.SE3` (from_se3 rounds to the lattice and refuses poses
 that are not near it).
 
 **Edges are derived, never chosen.** A state's edge set is *always* every pair of blocks whose
@@ -68,7 +68,7 @@ from jaxpose.assembly.blocks import (
     BlockType,
     check_library,
 )
-from jaxpose.core.geometry import SE3
+from jaxpose.core.rigid import SE3
 
 __all__ = [
     "EdgeLabel",

@@ -31,7 +31,7 @@ from jaxpose.assembly.state import (
     layout,
     placement_label,
 )
-from jaxpose.core.hmm import SMOOTHINGS, estimate_transitions
+from jaxpose.core.hmm_transitions import SMOOTHINGS, estimate_transitions
 
 __all__ = [
     "EMPTY_INDEX",
@@ -130,7 +130,7 @@ class TransitionModel(NamedTuple):
         log_initial: ``(S,)`` log p(s_1): 0 at the empty state (index 0), ``-inf`` elsewhere;
             every assembly starts empty (sec. 4.2.1).
         log_transition: ``(S, S)`` log p(s_t = j | s_{t-1} = i) at ``[i, j]`` from the
-            (smoothed) counts of ``jaxpose.core.hmm.estimate_transitions``.
+            (smoothed) counts of ``jaxpose.core.hmm_transitions.estimate_transitions``.
         transition_counts: ``(S, S)`` the smoothed counts behind ``log_transition``.
     """
 

@@ -20,7 +20,7 @@ to its parent is
 
     L_b = C_b M_b C_b^-1,     C_b = euler(axis_b, order_b extrinsic),  M_b = euler(dofs, extrinsic),
 
-(extrinsic = lower-case orders of :mod:`jaxpose.core.geometry`: the first listed rotation is
+(extrinsic = lower-case orders of :mod:`jaxpose.core.rotations`: the first listed rotation is
 applied first), its world rotation ``R_b = R_parent L_b`` and its end point
 
     end_b = end_parent + R_b (direction_b * length_b).

@@ -38,7 +38,7 @@ from jaxpose.body.kinematics import (
     joint_euler_matrices,
     map_frame_blocks,
 )
-from jaxpose.core.geometry import EULER_ORDERS
+from jaxpose.core.rotations import EULER_ORDERS
 
 __all__ = ["BVHData", "read_bvh", "parse_bvh", "bvh_forward_kinematics"]
 

@@ -75,8 +75,8 @@ from jaxpose.body.kinematic_tree import (
     points_on_parts,
 )
 from jaxpose.body.parts10 import PART_NAMES, PART_PARENTS
-from jaxpose.core.geometry import matrix_to_euler
 from jaxpose.core.lsq import multistart_least_squares
+from jaxpose.core.rotations import matrix_to_euler
 
 __all__ = [
     "PARTS",

@@ -11,7 +11,7 @@ for :mod:`jaxpose.body.elliptic` (paper 001) and :mod:`jaxpose.body.tapered` (pa
 * :func:`local_rotations` turns the angle vector into per-part rotations: the revolutes of one
   part are applied in the listed order about axes of the *moving* frame, so three revolutes about
   the frame's x, y and z axes are the intrinsic Euler angles ``"XYZ"`` of
-  :mod:`jaxpose.core.geometry` (scipy's convention; signed axes negate an angle);
+  :mod:`jaxpose.core.rotations` (scipy's convention; signed axes negate an angle);
 * :func:`chain` composes local transforms down the tree into world transforms, part by part
   by stacking (the level-wise scatter of :func:`jaxpose.body.kinematics.forward_kinematics`
   crashes the XLA 0.10 CPU compiler inside the vmapped bounded least squares of

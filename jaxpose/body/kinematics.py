@@ -28,7 +28,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxpose._checks import check_array, check_choice, check_int
 from jaxpose.body.kinematic_tree import chain
-from jaxpose.core.geometry import EULER_ORDERS, euler_to_matrix
+from jaxpose.core.rotations import EULER_ORDERS, euler_to_matrix
 
 __all__ = [
     "JointFrames",
@@ -81,7 +81,7 @@ def euler_channels_to_matrix(angles_deg: ArrayLike, order: str) -> Float[Array, 
     ``order`` is the channel order as written, e.g. ``"ZXY"`` for ``Zrotation Xrotation
     Yrotation``: BVH composes the channel rotations about the joint's moving axes,
     ``R = R_Z(a) R_X(b) R_Y(c)``, which is the intrinsic (upper-case) convention of
-    :func:`jaxpose.core.geometry.euler_to_matrix` and scipy's ``Rotation.from_euler``. Lower-case
+    :func:`jaxpose.core.rotations.euler_to_matrix` and scipy's ``Rotation.from_euler``. Lower-case
     (extrinsic) orders are accepted too: ``"xyz"`` is ``R = R_Z(c) R_Y(b) R_X(a)``.
     """
     check_choice("order", order, EULER_ORDERS)

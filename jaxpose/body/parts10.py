@@ -67,7 +67,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxpose._checks import check_array, host_values
 from jaxpose.body.joints import SEMANTIC_JOINTS, joint_indices, swap_left_right
-from jaxpose.core.geometry import (
+from jaxpose.core.rotations import (
     matrix_to_quat,
     quat_canonical,
     quat_conjugate,
@@ -277,7 +277,7 @@ def _check_joints(name: str, joints: ArrayLike) -> Array:
 
 
 def _check_with(name: str, check, x: Array) -> None:
-    """Run a :mod:`jaxpose.core.geometry` function for its value checks, naming ``name``."""
+    """Run a :mod:`jaxpose.core.rotations` function for its value checks, naming ``name``."""
     try:
         check(x)
     except ValueError as err:

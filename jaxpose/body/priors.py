@@ -61,7 +61,7 @@ from jaxpose.body.parts10 import (
     to_quaternions,
     torso_rotation,
 )
-from jaxpose.core.geometry import quat_canonical, quat_normalize
+from jaxpose.core.rotations import quat_canonical, quat_normalize
 from jaxpose.core.gmm import GMM, condition, log_prob, marginal, sample_conditional
 from jaxpose.core.gmm_fit import fit_em
 

@@ -40,7 +40,7 @@ left). Three-angle joints are intrinsic Euler ``"XYZ"`` (up to signs), singular 
 rotation of +-90 degrees. Limits (:data:`ANGLE_LOWER`, :data:`ANGLE_UPPER`) are the AAOS normal
 ranges of motion of :data:`jaxpose.body.kinematic_tree.RANGE_OF_MOTION_DEG`.
 
-``root_pose`` is an :class:`jaxpose.core.geometry.SE3` or its ``(..., 7)`` ``wxyz_xyz`` vector:
+``root_pose`` is an :class:`jaxpose.core.rigid.SE3` or its ``(..., 7)`` ``wxyz_xyz`` vector:
 the abdomen frame in the world (the pelvis at its translation).
 """
 
@@ -64,7 +64,8 @@ from jaxpose.body.kinematic_tree import (
     limb_revolutes,
     local_rotations,
 )
-from jaxpose.core.geometry import SE3, quat_to_matrix
+from jaxpose.core.rigid import SE3
+from jaxpose.core.rotations import quat_to_matrix
 
 __all__ = [
     "PARTS",

@@ -1,6 +1,6 @@
-"""Rotation kernels on raw arrays, used by :mod:`jaxpose.core.geometry`.
+"""Rotation kernels on raw arrays, used by :mod:`jaxpose.core.rotations` and :mod:`~.rigid`.
 
-Pure, jitted functions without argument validation (the public wrappers in ``geometry`` validate
+Pure, jitted functions without argument validation (the public wrappers in ``rotations`` validate
 first). Quaternions are ``(..., 4)`` arrays in ``(w, x, y, z)`` order, rotation vectors are
 ``(..., 3)`` arrays ``angle * unit_axis`` in radians. Every function broadcasts over leading
 dimensions with numpy rules. Kernels are jitted with ``inline=True``: traced inside another jit

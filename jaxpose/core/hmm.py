@@ -1,4 +1,4 @@
-"""Viterbi max-sum decoding with beam pruning, and transition estimation (paper 003 sec. 4.2).
+"""Viterbi max-sum decoding with beam pruning (paper 003 sec. 4.2).
 
 The assembly parser of paper 003 models a video as an HMM over assembly states s_t with
 per-frame observation log-likelihoods log p(I_t | s_t) (template registration, sec. 4.2.2) and
@@ -23,28 +23,24 @@ apart), so argmaxes compare numbers of order one instead of |log p| ~ 1e4-1e5 wh
 rounding flips near-ties. The sequential schedule stores the (T, S) pruned prefix scores
 rather than (T, S) back-pointers and recomputes the back-pointer of the decoded state only, on
 the way back: a max-only step vectorises on XLA:CPU while the (value, index) reduction behind
-``jnp.argmax`` does not (see ``jaxpose.kernels.maxplus``), which made it ~10x faster at
-S = 311. The hypothesis sets are the finite relaxed scores max_r delta_{t-1}(r) + log A(r, s)
-(reachable from a survivor), so those cost one comparison.
-Dense states are padded with impossible ones to a multiple of 8, the size the folded max-plus
-kernel runs fastest on, and a large enough dense batch of small S runs batch-minor, all
-sequences in one max-plus step (``_COLUMNS_MAX_STATES``).
+``jnp.argmax`` does not (see ``jaxpose.kernels.maxplus``). The hypothesis sets are the finite
+relaxed scores max_r delta_{t-1}(r) + log A(r, s) (reachable from a survivor), so those cost
+one comparison. Dense states are padded with impossible ones to a multiple of 8, the size the
+folded max-plus kernel runs fastest on, and a large enough dense batch of small S runs
+batch-minor, all sequences in one max-plus step (``_COLUMNS_MAX_STATES``).
 
 Public API:
     Decoding            result NamedTuple (path, log_score, visited, visited_fraction).
-    SparseTransitions   in-neighbour lists of a sparse transition matrix, ``from_dense``.
     max_sum             decode one sequence (``schedule="sequential"`` or ``"associative"``).
     max_sum_batch       decode a batch of sequences of different lengths (vmap + length masks;
                         a concrete batch is split into shards decoded on host threads).
-    TransitionEstimate  result NamedTuple of :func:`estimate_transitions`.
-    estimate_transitions  initial / transition log-probabilities from labelled state
-                        sequences (empirical counts; add-one or the paper's empty-state
-                        smoothing, sec. 5.3.2).
+
+Transition matrices may be dense or :class:`~jaxpose.core.hmm_transitions.SparseTransitions`;
+:func:`~jaxpose.core.hmm_transitions.estimate_transitions` builds them from labelled sequences.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import partial
 from typing import NamedTuple
 
@@ -54,15 +50,10 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from jaxpose._checks import (
-    check_array,
-    check_choice,
-    check_int,
-    check_probability,
-    host_values,
-    is_concrete,
-)
+from jaxpose._checks import check_array, check_choice, check_int, check_probability, is_concrete
 from jaxpose._threads import available_cores, map_shards
+from jaxpose.core._hmm_checks import check_lengths, check_log, outside
+from jaxpose.core.hmm_transitions import SparseTransitions
 from jaxpose.kernels.maxplus import (
     first_argmax,
     maxplus_argmax,
@@ -74,28 +65,21 @@ from jaxpose.kernels.maxplus import (
 
 __all__ = [
     "Decoding",
-    "SparseTransitions",
     "max_sum",
     "max_sum_batch",
-    "TransitionEstimate",
-    "estimate_transitions",
     "PADDING",
     "SCHEDULES",
-    "SMOOTHINGS",
 ]
 
 SCHEDULES = ("sequential", "associative")
-SMOOTHINGS = ("none", "add_one", "empty_state")
 PADDING = -1  # value of Decoding.path past the sequence length
 _STATE_MULTIPLE = 8  # dense sequential decoding pads S up to a multiple of this
 # Dense sequential batches decode batch-minor (one maxplus_vecmat_columns per step) when the
 # padded S <= _COLUMNS_MAX_STATES and N >= _COLUMNS_MIN_BATCH, else as a vmap of single
-# sequences. Measured on CPU, T = 300, vmap / batch-minor time: S = 48: 0.65 (N = 16), 0.61
-# (24), 1.1 (32), 1.5 (48), 1.3 (64, 96); N = 32: 2.1 (S = 8), 1.2 (32), 1.05 (56, 64), 0.84
-# (104); batch-minor was also measured 1.3x slower at S = 312.
+# sequences: the crossover of the two on CPU (benchmarks/core/viterbi.py).
 _COLUMNS_MAX_STATES = 64
 _COLUMNS_MIN_BATCH = 32
-_UNROLL = 4  # unroll of the forward scan (measured ~5-10% faster than 1 on CPU)
+_UNROLL = 4  # unroll of the forward scan (faster than 1 on CPU)
 _SHARDS_PER_THREAD = 2  # max_sum_batch: shards of a concrete batch per host thread
 
 
@@ -121,67 +105,6 @@ class Decoding(NamedTuple):
     log_score: Float[Array, "*batch"]
     visited: Bool[Array, "*batch T S"]
     visited_fraction: Float[Array, "*batch"]
-
-
-class SparseTransitions(NamedTuple):
-    """A transition matrix stored as in-neighbour lists, for large sparse state spaces.
-
-    A step costs O(S B) instead of O(S^2). Each row lists, in increasing source order, the
-    possible predecessors of one destination state; unused slots have ``log_prob = -inf`` (and
-    any valid index as predecessor).
-
-    Attributes:
-        predecessors: ``(S, B) int32``; ``predecessors[j, b]`` is a possible source of state j.
-        log_prob: ``(S, B)``; ``log_prob[j, b]`` = log p(s_t = j | s_{t-1} = predecessors[j, b]).
-    """
-
-    predecessors: Int[Array, "S B"]
-    log_prob: Float[Array, "S B"]
-
-    @classmethod
-    def from_dense(
-        cls, log_transition: ArrayLike, max_in_degree: int | np.integer | None = None
-    ) -> SparseTransitions:
-        """Build the in-neighbour lists of a dense ``(S, S)`` log transition matrix.
-
-        Args:
-            log_transition: ``(S, S)``, row = from, column = to; ``-inf`` = impossible move.
-            max_in_degree: B, the number of slots per state; default the largest number of
-                finite entries in a column (at least 1). Must not be smaller than that.
-
-        B depends on the values, so this runs on concrete arrays (not inside ``jax.jit``).
-
-        Raises:
-            ValueError: on a bad matrix or a too small ``max_in_degree``.
-        """
-        log_a = np.asarray(_check_log("log_transition", log_transition, ("S", "S"), {}))
-        possible = np.isfinite(log_a.T)  # (to, from)
-        needed = max(int(possible.sum(axis=1).max()), 1)
-        if max_in_degree is None:
-            max_in_degree = needed
-        elif check_int("max_in_degree", max_in_degree, minimum=1) < needed:
-            raise ValueError(
-                f"max_in_degree: expected >= {needed} (the largest in-degree), got {max_in_degree}"
-            )
-        # stable sort puts each destination's possible sources first, in increasing order
-        order = np.argsort(~possible, axis=1, kind="stable")[:, :max_in_degree]
-        log_prob = np.take_along_axis(log_a.T, order, axis=1)
-        return cls(jnp.asarray(order, dtype=jnp.int32), jnp.asarray(log_prob))
-
-    def to_dense(self) -> Float[Array, "S S"]:
-        """The dense ``(S, S)`` log transition matrix (row = from), ``-inf`` where absent."""
-        return _to_dense(self.predecessors, self.log_prob)
-
-
-@jax.jit
-def _to_dense(
-    predecessors: Int[Array, "S B"], log_prob: Float[Array, "S B"]
-) -> Float[Array, "S S"]:
-    num_states = predecessors.shape[0]
-    dest = jnp.broadcast_to(jnp.arange(num_states)[:, None], predecessors.shape)
-    dense = jnp.full((num_states, num_states), -jnp.inf, log_prob.dtype)
-    return dense.at[predecessors, dest].max(log_prob)
-
 
 Transitions = Float[Array, "S S"] | SparseTransitions
 
@@ -263,11 +186,11 @@ def _sequential(
     (relative to their best) and whether the relaxed scores
     ``reached_t(s) = max_r delta_{t-1}(r) + log A(r, s)`` are finite: that is the hypothesis set,
     since ``reached_t(s)`` is finite iff some surviving r (pruned ones are ``-inf``) moves to s
-    with nonzero probability. Storing delta_t from inside the loop was measured ~8% faster
-    (S = 46, N = 32) than recomputing it for all t afterwards from stored relaxed scores.
-    Back-pointers are not stored: on the way back the source of the decoded state at t is
-    recomputed as argmax_r delta_{t-1}(r) + log A(r, s_t), so the result is identical to a
-    stored-back-pointer Viterbi.
+    with nonzero probability (storing delta_t inside the loop is cheaper than recomputing it
+    for all t afterwards from stored relaxed scores). Back-pointers are not stored: on the way
+    back the source of the decoded state at t is recomputed as
+    argmax_r delta_{t-1}(r) + log A(r, s_t), so the result is identical to a stored-back-pointer
+    Viterbi.
 
     Returns the path, its log-score and the hypothesis sets of steps 1 .. T-1 (meaningless
     past ``length``).
@@ -305,7 +228,7 @@ def _sequential(
 def _maxplus_combine(early: tuple[Array, Array], late: tuple[Array, Array]):
     """Product of two offset-normalised max-plus matrices (M, c), meaning M + c."""
     # the barrier stops XLA from fusing the O(S^3) product into both of its consumers (the max
-    # and the subtraction), which recomputed it (measured 5x slower for S = 46 on CPU)
+    # and the subtraction), which would compute it twice
     product = lax.optimization_barrier(maxplus_matmul(early[0], late[0]))
     product, best = _normalise(product, axis=(-2, -1))
     return product, early[1] + late[1] + best[..., 0, 0]
@@ -357,7 +280,7 @@ def _pad_states(
     """Append impossible (-inf) states up to a multiple of ``_STATE_MULTIPLE``.
 
     They are never reached, so paths and scores are unchanged; the folded dense max-plus step
-    (``jaxpose.kernels.maxplus``) runs fastest on such sizes (measured ~2x at S = 46 -> 48).
+    (``jaxpose.kernels.maxplus``) runs fastest on such sizes.
     """
     pad = -log_initial.shape[0] % _STATE_MULTIPLE
     return (
@@ -403,8 +326,8 @@ def _decoding(
     """Assemble a :class:`Decoding` in :func:`_sequential`'s layout (optional trailing batch).
 
     Masks the hypothesis sets and the path past ``length``. The count behind
-    ``visited_fraction`` is an int32 sum over the leading axes (measured ~3x faster than the
-    bool reduction over a batch-minor array).
+    ``visited_fraction`` is an int32 sum over the leading axes (faster than the bool reduction
+    over a batch-minor array).
     """
     num_steps, num_states = path.shape[0], log_initial.shape[0]
     batch = length.shape
@@ -458,28 +381,9 @@ def _decode_batch(
     )
 
 
-# ----------------------------------------------------------------------------- validation
-
-
-def _outside(x: Array, low: int, high: int) -> bool:
-    """True when a concrete ``x`` has a value outside ``[low, high]``; False for a tracer."""
-    values = host_values(x)
-    return values is not None and bool(np.any((values < low) | (values > high)))
-
-
-def _check_log(name: str, x: ArrayLike, shape: tuple, dims: dict) -> Array:
-    """A log-probability array: -inf allowed, NaN and +inf rejected (concrete values only)."""
-    x = check_array(name, x, shape, dims=dims, finite=False)
-    values = host_values(x)
-    # one pass without a temporary: the max is NaN or +inf iff some value is (NaN propagates)
-    if values is not None and values.size and not bool(np.max(values) < np.inf):
-        raise ValueError(f"{name}: contains NaN or +inf (log-probabilities must be < +inf)")
-    return x
-
-
 def _check_transitions(log_transition: object, dims: dict) -> Transitions:
     if not isinstance(log_transition, SparseTransitions):
-        return _check_log("log_transition", log_transition, ("S", "S"), dims)
+        return check_log("log_transition", log_transition, ("S", "S"), dims)
     predecessors = check_array(
         "log_transition.predecessors",
         log_transition.predecessors,
@@ -487,18 +391,18 @@ def _check_transitions(log_transition: object, dims: dict) -> Transitions:
         dims=dims,
         dtype="int",
     )
-    if _outside(predecessors, 0, dims["S"] - 1):
+    if outside(predecessors, 0, dims["S"] - 1):
         raise ValueError(f"log_transition.predecessors: expected indices in [0, {dims['S']})")
-    log_prob = _check_log("log_transition.log_prob", log_transition.log_prob, ("S", "B"), dims)
+    log_prob = check_log("log_transition.log_prob", log_transition.log_prob, ("S", "B"), dims)
     return SparseTransitions(predecessors.astype(jnp.int32), log_prob)
 
 
 def _check_inputs(log_initial, log_transition, log_likelihood, prune, schedule, batched):
     dims: dict[str, int] = {}
-    log_initial = _check_log("log_initial", log_initial, ("S",), dims)
+    log_initial = check_log("log_initial", log_initial, ("S",), dims)
     transitions = _check_transitions(log_transition, dims)
     lik_shape = ("N", "T", "S") if batched else ("T", "S")
-    log_likelihood = _check_log("log_likelihood", log_likelihood, lik_shape, dims)
+    log_likelihood = check_log("log_likelihood", log_likelihood, lik_shape, dims)
     check_choice("schedule", schedule, SCHEDULES)
     check_probability("prune", prune)
     concrete = is_concrete(prune) if isinstance(prune, jax.Array) else True
@@ -518,18 +422,6 @@ def _check_inputs(log_initial, log_transition, log_likelihood, prune, schedule, 
         else jnp.log(jnp.asarray(prune, dtype=log_likelihood.dtype))
     )  # fmt: skip
     return log_initial, transitions, log_likelihood, log_g, dims
-
-
-def _check_lengths(name: str, length: ArrayLike | None, shape: tuple, dims: dict) -> Array:
-    num_steps = dims["T"]
-    if length is None:
-        return jnp.full(tuple(dims[d] for d in shape), num_steps, dtype=jnp.int32)
-    if isinstance(length, int | np.integer) and not isinstance(length, bool):
-        length = np.asarray(length)
-    length = check_array(name, length, shape, dims=dims, dtype="int")
-    if _outside(length, 1, num_steps):
-        raise ValueError(f"{name}: expected values in [1, T={num_steps}], got {np.asarray(length)}")
-    return length.astype(jnp.int32)
 
 
 # ----------------------------------------------------------------------------- public decoding
@@ -572,7 +464,7 @@ def max_sum(
     log_initial, transitions, log_likelihood, log_g, dims = _check_inputs(
         log_initial, log_transition, log_likelihood, prune, schedule, batched=False
     )
-    length = _check_lengths("length", length, (), dims)
+    length = check_lengths("length", length, (), dims)
     return _decode(log_initial, transitions, log_likelihood, log_g, length, schedule=schedule)
 
 
@@ -598,11 +490,9 @@ def max_sum_batch(
             ``min(N, 2 * threads)`` equal shards decoded concurrently by the same compiled
             function (``jaxpose._threads.map_shards``); each sequence is decoded exactly as in
             one call, so the result is the same. ``threads=1``, or inputs traced inside a
-            user's ``jax.jit`` / ``jax.vmap``, gives one compiled call. Measured on a 2-core
-            CPU (T = 1000, N = 32, ``benchmarks/core/viterbi.py``): 1.6x faster for S = 46 and
-            1.5x for S = 311 than one call; 2 shards per thread beat 1 (8.3 vs 12.1 ms at
-            S = 46) because shards of 8 sequences run as small kernels that XLA does not split
-            again across its own threads.
+            user's ``jax.jit`` / ``jax.vmap``, gives one compiled call. Two shards per thread
+            keep every thread busy with small kernels that XLA does not split again across its
+            own threads (timings: ``benchmarks/core/viterbi.py``).
 
     Returns:
         A :class:`Decoding` whose fields carry a leading axis N.
@@ -613,7 +503,7 @@ def max_sum_batch(
     log_initial, transitions, log_likelihood, log_g, dims = _check_inputs(
         log_initial, log_transition, log_likelihood, prune, schedule, batched=True
     )
-    lengths = _check_lengths("lengths", lengths, ("N",), dims)
+    lengths = check_lengths("lengths", lengths, ("N",), dims)
     threads = available_cores() if threads is None else check_int("threads", threads, minimum=1)
     inputs = (log_initial, *jax.tree.leaves(transitions), log_likelihood, lengths, log_g)
     concrete = all(is_concrete(x) for x in inputs)  # traced inside a user's jit / vmap: one call
@@ -625,116 +515,3 @@ def max_sum_batch(
         )
 
     return map_shards(decode, (log_likelihood, lengths), shards)
-
-
-# ----------------------------------------------------------------------------- estimation
-
-
-class TransitionEstimate(NamedTuple):
-    """Result of :func:`estimate_transitions` (paper 003 sec. 5.3.1-5.3.2).
-
-    Attributes:
-        log_initial: ``(S,)`` log of the normalised initial counts.
-        log_transition: ``(S, S)`` log of the row-normalised transition counts (row = from);
-            ``-inf`` where the (smoothed) count is zero. A row with no counts at all (a state
-            never left in the data) becomes absorbing: log 1 = 0 on its diagonal, ``-inf``
-            elsewhere, so the matrix stays stochastic without inventing moves.
-        initial_counts: ``(S,)`` smoothed counts of s_1.
-        transition_counts: ``(S, S)`` smoothed counts of (s_t, s_{t+1}) pairs.
-    """
-
-    log_initial: Float[Array, " S"]
-    log_transition: Float[Array, "S S"]
-    initial_counts: Float[Array, " S"]
-    transition_counts: Float[Array, "S S"]
-
-
-@partial(jax.jit, static_argnames=("num_states", "smoothing"))
-def _estimate(
-    states: Int[Array, "N T"],
-    lengths: Int[Array, " N"],
-    empty_state: Int[Array, ""],
-    num_states: int,
-    smoothing: str,
-) -> TransitionEstimate:
-    valid = jnp.arange(states.shape[1]) < lengths[:, None]
-    states = jnp.where(valid, states, 0)  # padding may hold anything
-    pair_valid = valid[:, 1:].astype(float)
-    dtype = pair_valid.dtype
-    counts = jnp.zeros((num_states, num_states), dtype)
-    counts = counts.at[states[:, :-1], states[:, 1:]].add(pair_valid)
-    initial = jnp.zeros(num_states, dtype).at[states[:, 0]].add(1.0)
-    if smoothing == "add_one":
-        counts, initial = counts + 1.0, initial + 1.0
-    elif smoothing == "empty_state":  # every move into and every move out of the empty state
-        counts = counts.at[:, empty_state].add(1.0).at[empty_state, :].add(1.0)
-    totals = counts.sum(axis=1, keepdims=True)
-    absorbing = jnp.eye(num_states, dtype=dtype)
-    probs = jnp.where(totals > 0, counts / jnp.where(totals > 0, totals, 1.0), absorbing)
-    return TransitionEstimate(jnp.log(initial / initial.sum()), jnp.log(probs), initial, counts)
-
-
-def estimate_transitions(
-    sequences: Sequence | ArrayLike,
-    num_states: int | np.integer,
-    *,
-    lengths: ArrayLike | None = None,
-    smoothing: str = "none",
-    empty_state: int | np.integer = 0,
-) -> TransitionEstimate:
-    """Empirical initial and transition log-probabilities from labelled state sequences.
-
-    Paper 003 sec. 5.3.1 estimates the transition distribution "using the empirical
-    distribution of the training set"; sec. 5.3.2 smooths it for the child's-play data.
-
-    Args:
-        sequences: a list of 1-D integer state sequences (each of length >= 1), or a padded
-            ``(N, T)`` integer array together with ``lengths``.
-        num_states: S; labels must lie in [0, S).
-        lengths: ``(N,)`` valid lengths in [1, T] for a padded array (default all T); entries
-            past a length are ignored (any value).
-        smoothing: ``"none"`` (raw counts), ``"add_one"`` (one extra count on every (from, to)
-            pair and every initial state) or ``"empty_state"`` (the paper's variant: one extra
-            count on every transition leading into ``empty_state`` and one on every transition
-            leading out of it, so the empty -> empty move gets two; initial counts raw).
-        empty_state: index of the empty assembly state, used by ``"empty_state"``.
-
-    Returns:
-        A :class:`TransitionEstimate` (float32 by default; see it for rows without counts).
-
-    Raises:
-        ValueError: naming the argument, on ragged/non-integer input, labels out of range,
-            lengths outside [1, T], unknown smoothing or a bad ``num_states``/``empty_state``.
-    """
-    num_states = check_int("num_states", num_states, minimum=1)
-    check_choice("smoothing", smoothing, SMOOTHINGS)
-    empty_state = check_int("empty_state", empty_state, minimum=0)
-    if empty_state >= num_states:
-        raise ValueError(f"empty_state: expected an index in [0, {num_states}), got {empty_state}")
-    if isinstance(sequences, list | tuple):
-        if lengths is not None:
-            raise ValueError("lengths: only used with a padded array, not a list of sequences")
-        if len(sequences) == 0:
-            raise ValueError("sequences: expected at least one sequence")
-        rows = [
-            np.asarray(check_array(f"sequences[{i}]", s, (None,), dtype="int"))
-            for i, s in enumerate(sequences)
-        ]
-        lengths = np.array([len(r) for r in rows])
-        states = np.zeros((len(rows), lengths.max()), dtype=np.int32)
-        for row, seq in zip(states, rows, strict=True):
-            row[: len(seq)] = seq
-    else:
-        states = check_array("sequences", sequences, (None, None), dtype="int")
-    dims = {"N": states.shape[0], "T": states.shape[1]}
-    lengths = _check_lengths("lengths", lengths, ("N",), dims)
-    states = jnp.asarray(states, dtype=jnp.int32)
-
-    labels, valid_lengths = host_values(states), host_values(lengths)
-    if labels is not None and valid_lengths is not None:
-        valid = np.arange(labels.shape[1]) < valid_lengths[:, None]
-        if np.any(valid & ((labels < 0) | (labels >= num_states))):
-            raise ValueError(f"sequences: expected state labels in [0, {num_states})")
-    return _estimate(
-        states, lengths, jnp.asarray(empty_state), num_states=num_states, smoothing=smoothing
-    )

@@ -259,10 +259,9 @@ def _words(key: PRNGKeyArray, n: int) -> Array:
 
     With threefry in its partitionable mode (JAX's default) ``jax.random.bits`` xors the two
     32-bit outputs of each hash into one word, whereas ``jax.random.split`` keeps both as key
-    data: drawing through ``split`` halves the hashes per word (the random-walk step of the
-    ``mcmc`` benchmark, 30-D, ran ~1.25x faster). The words are taken component by component
-    (``key_data(...).T``): the interleaved order made XLA:CPU recompute the hash per consumer
-    (measured 1.8x slower than ``jax.random.normal``).
+    data: drawing through ``split`` halves the hashes per word (timings: the ``mcmc``
+    benchmark). The words are taken component by component (``key_data(...).T``): the
+    interleaved order makes XLA:CPU recompute the hash per consumer.
     """
     words_per_key = jax.random.key_data(key).shape[-1]
     data = jax.random.key_data(jax.random.split(key, -(-n // words_per_key)))

@@ -61,7 +61,8 @@ from jaxpose._io import check_new_folder, staged_folder
 from jaxpose.assembly.registration import NUM_ROTATIONS, score_hypotheses
 from jaxpose.assembly.state import AssemblyState, edges_with_poses, layout
 from jaxpose.assembly.state_space import StateSpace, TransitionModel, transition_model
-from jaxpose.core.hmm import SMOOTHINGS, max_sum
+from jaxpose.core.hmm import max_sum
+from jaxpose.core.hmm_transitions import SMOOTHINGS
 from jaxpose.render.templates import BlockBoxes, boxes_from_layout, render_template
 from jaxpose.synth.block_video_io import BlockVideoFolder, read_block_video
 from jaxpose.vision.pixel_classifier import (
@@ -353,7 +354,7 @@ class AssemblyModel:
         Args:
             videos: video folder paths or :class:`BlockVideoFolder` s, one library for all.
             key: PRNG key of the classifier's k-means.
-            smoothing: transition smoothing (``jaxpose.core.hmm.SMOOTHINGS``);
+            smoothing: transition smoothing (``jaxpose.core.hmm_transitions.SMOOTHINGS``);
                 ``"empty_state"`` is the paper's (sec. 5.3.2).
             settings: :class:`ParserSettings`.
             max_pixels: cap on each class's proxy pixels.

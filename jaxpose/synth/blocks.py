@@ -71,7 +71,7 @@ from jaxpose.assembly.state import (
     sub_part_motion,
 )
 from jaxpose.assembly.state_space import TARGET_MODELS, TargetModel, build_actions
-from jaxpose.core.geometry import PerspectiveCamera
+from jaxpose.core.cameras import PerspectiveCamera
 from jaxpose.synth.block_video_io import RIG_INTRINSICS, write_block_video
 from jaxpose.synth.raster import rasterize_scene
 from jaxpose.synth.rig import look_at_camera

@@ -38,7 +38,7 @@ from jaxpose._io import check_new_folder
 from jaxpose.body import anthropometry, clothing, shape
 from jaxpose.body.joints import JOINT_INDEX, SEMANTIC_JOINTS
 from jaxpose.body.mocap import Clip, load_clip
-from jaxpose.core.geometry import PerspectiveCamera
+from jaxpose.core.cameras import PerspectiveCamera
 from jaxpose.synth import rig, scene_io, shading
 
 __all__ = [

@@ -2,8 +2,8 @@
 
 This is the test world's renderer (DESIGN.md, "An honest world to test in"): plain numpy, no
 estimator likelihood and no soft renderer. Cameras are jaxpose's own
-:class:`~jaxpose.core.geometry.PerspectiveCamera` and
-:class:`~jaxpose.core.geometry.OrthographicCamera` (or a plain ``(K, R, t)`` tuple for a pinhole
+:class:`~jaxpose.core.cameras.PerspectiveCamera` and
+:class:`~jaxpose.core.cameras.OrthographicCamera` (or a plain ``(K, R, t)`` tuple for a pinhole
 camera); vertices are placed in the image by the camera's own ``to_camera`` / ``project``, so the
 rasteriser adds no projection maths of its own.
 
@@ -50,7 +50,7 @@ import jax
 import numpy as np
 
 from jaxpose._checks import check_array, check_int, check_positive, host_values
-from jaxpose.core.geometry import OrthographicCamera, PerspectiveCamera
+from jaxpose.core.cameras import OrthographicCamera, PerspectiveCamera
 
 __all__ = ["Camera", "Fragments", "as_camera", "rasterize", "rasterize_scene"]
 

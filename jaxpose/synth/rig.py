@@ -1,6 +1,6 @@
 """Camera placement for the test world: look-at poses, intrinsics from a field of view, rings.
 
-Cameras follow :mod:`jaxpose.core.geometry`: world -> camera ``X_c = R X + t``, camera axes x
+Cameras follow :mod:`jaxpose.core.cameras`: world -> camera ``X_c = R X + t``, camera axes x
 right, y down, z forward (the optical axis), pixels ``x ~ K X_c``.
 """
 
@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from jaxpose._checks import check_array, check_int, check_positive
-from jaxpose.core.geometry import PerspectiveCamera
+from jaxpose.core.cameras import PerspectiveCamera
 
 __all__ = ["look_at", "intrinsics_from_fov", "look_at_camera", "ring_rig"]
 

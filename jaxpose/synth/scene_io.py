@@ -21,7 +21,7 @@ motion-capture frames, with the ground truth beside them::
 
 Cameras are stored as ``{"kind": "perspective", "K": 3x3, "R": 3x3, "t": 3}`` (``x ~ K (R X +
 t)``) or ``{"kind": "orthographic", "scale": s, "R": 3x3, "t": 2}`` (``u = s (R X)[:2] + t``),
-the two camera classes of :mod:`jaxpose.core.geometry`. Pixel ``(x, y)`` is the centre of the
+the two camera classes of :mod:`jaxpose.core.cameras`. Pixel ``(x, y)`` is the centre of the
 pixel in column ``x``, row ``y`` (integer coordinates at pixel centres).
 
 A scene is written into a temporary sibling folder and renamed into place at the end, so a failed
@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 from jaxpose._io import check_new_folder, staged_folder
-from jaxpose.core.geometry import OrthographicCamera, PerspectiveCamera
+from jaxpose.core.cameras import OrthographicCamera, PerspectiveCamera
 
 __all__ = [
     "SCENE_FORMAT",

@@ -22,7 +22,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Bool, Float
 
 from jaxpose._checks import check_array, check_int, check_positive, check_probability, check_rng
-from jaxpose.core.geometry import PerspectiveCamera
+from jaxpose.core.cameras import PerspectiveCamera
 
 __all__ = [
     "DEFAULT_INLIER_MM",

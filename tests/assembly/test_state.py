@@ -32,7 +32,7 @@ from jaxpose.assembly.state import (
     sub_part_motion,
 )
 from jaxpose.assembly.state_space import TARGET_MODELS, build_actions
-from jaxpose.core.geometry import SE3
+from jaxpose.core.rigid import SE3
 
 R2, G2, B2, Y2, R4, G4, B4, Y4 = range(8)
 TARGETS = {t.name: t for t in TARGET_MODELS}
@@ -45,7 +45,7 @@ QUARTER_TURNS = Rotation.from_euler("z", [[0], [90], [180], [270]], degrees=True
 
 
 def label_matrix(dx, dy, turns, level):
-    """The 4x4 pose of a label, built from scipy (independent of jaxpose.core.geometry)."""
+    """The 4x4 pose of a label, built from scipy (independent of jaxpose.core.rigid)."""
     m = np.eye(4)
     m[:3, :3] = QUARTER_TURNS[turns]
     m[:3, 3] = (16.0 * dx, 16.0 * dy, BRICK_HEIGHT_MM * level)

@@ -21,7 +21,7 @@ from jaxpose.body.tapered import (
     segment_distance,
     self_penetration,
 )
-from jaxpose.core.geometry import SE3
+from jaxpose.core.rigid import SE3
 
 A = {name: i for i, name in enumerate(ANGLE_NAMES)}
 P = {name: i for i, name in enumerate(PARTS)}

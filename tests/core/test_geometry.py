@@ -1,4 +1,5 @@
-"""jaxpose.core.geometry against scipy (Rotation, linalg.expm, linalg.rq) and explicit algebra.
+"""jaxpose.core.rotations, rigid and cameras against scipy (Rotation, linalg.expm, linalg.rq)
+and explicit algebra.
 
 float32 results are compared with float64 references: 2e-5 on rotation-matrix entries and unit
 quaternions, 1e-3 px on projections of ~500 px, 1e-4 rad on angles away from singularities.
@@ -18,7 +19,7 @@ from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation
 
 from jaxpose.core import _rotation_math as rm
-from jaxpose.core import geometry as g
+from jaxpose.core import cameras, rigid, rotations
 
 B = 6  # rotations per hypothesis example
 ATOL = 2e-5
@@ -62,8 +63,8 @@ def _random_rotations(seed, n=B):
 @example(HALF_TURNS)
 def test_quat_matrix_round_trip_matches_scipy(q):
     ref = _rot(q)
-    np.testing.assert_allclose(g.quat_to_matrix(q), ref.as_matrix(), atol=ATOL)
-    back = g.matrix_to_quat(ref.as_matrix())
+    np.testing.assert_allclose(rotations.quat_to_matrix(q), ref.as_matrix(), atol=ATOL)
+    back = rotations.matrix_to_quat(ref.as_matrix())
     assert np.all(np.asarray(back)[:, 0] >= 0)
     _close_up_to_sign(back, ref.as_quat(canonical=True, scalar_first=True))
     np.testing.assert_allclose(np.linalg.norm(back, axis=-1), 1.0, atol=1e-6)
@@ -72,27 +73,31 @@ def test_quat_matrix_round_trip_matches_scipy(q):
 @given(quats, quats)
 def test_product_is_composition_and_conjugate_is_inverse(p, q):
     np.testing.assert_allclose(
-        g.quat_to_matrix(g.quat_multiply(p, q)), (_rot(p) * _rot(q)).as_matrix(), atol=ATOL
+        rotations.quat_to_matrix(rotations.quat_multiply(p, q)),
+        (_rot(p) * _rot(q)).as_matrix(),
+        atol=ATOL,
     )
     np.testing.assert_allclose(
-        g.quat_to_matrix(g.quat_conjugate(q)), _rot(q).inv().as_matrix(), atol=ATOL
+        rotations.quat_to_matrix(rotations.quat_conjugate(q)), _rot(q).inv().as_matrix(), atol=ATOL
     )
     # Broadcasting a batch against a single quaternion.
     np.testing.assert_allclose(
-        g.quat_multiply(p, q[0]), g.quat_multiply(p, np.broadcast_to(q[0], p.shape)), atol=1e-6
+        rotations.quat_multiply(p, q[0]),
+        rotations.quat_multiply(p, np.broadcast_to(q[0], p.shape)),
+        atol=1e-6,
     )
 
 
 @given(quats, vectors)
 def test_rotate_vectors_matches_scipy(q, v):
-    np.testing.assert_allclose(g.quat_rotate(q, v), _rot(q).apply(v), atol=1e-4, rtol=1e-5)
+    np.testing.assert_allclose(rotations.quat_rotate(q, v), _rot(q).apply(v), atol=1e-4, rtol=1e-5)
 
 
 @given(quats)
 def test_normalize_and_canonical(q):
-    n = g.quat_normalize(3.0 * q)
+    n = rotations.quat_normalize(3.0 * q)
     np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-6)
-    c = np.asarray(g.quat_canonical(n))
+    c = np.asarray(rotations.quat_canonical(n))
     assert np.all(c[:, 0] >= 0)
     _close_up_to_sign(c, q / np.linalg.norm(q, axis=-1, keepdims=True), atol=1e-6)
 
@@ -102,18 +107,18 @@ def test_normalize_and_canonical(q):
 @example(np.full((B, 3), 1e-5))
 def test_exp_log_axis_angle_match_scipy(v):
     ref = Rotation.from_rotvec(v)
-    q = g.quat_exp(v)
+    q = rotations.quat_exp(v)
     _close_up_to_sign(q, ref.as_quat(scalar_first=True))
-    np.testing.assert_allclose(g.quat_log(q), ref.as_rotvec(), atol=5e-5)
-    np.testing.assert_allclose(g.quat_log(-2.0 * np.asarray(q)), ref.as_rotvec(), atol=5e-5)
-    axis, angle = g.quat_to_axis_angle(q)
+    np.testing.assert_allclose(rotations.quat_log(q), ref.as_rotvec(), atol=5e-5)
+    np.testing.assert_allclose(rotations.quat_log(-2.0 * np.asarray(q)), ref.as_rotvec(), atol=5e-5)
+    axis, angle = rotations.quat_to_axis_angle(q)
     np.testing.assert_allclose(angle, ref.magnitude(), atol=5e-5)
     np.testing.assert_allclose(np.linalg.norm(axis, axis=-1), 1.0, atol=1e-6)
     big = ref.magnitude() > 1e-3
     np.testing.assert_allclose(
         np.asarray(axis)[big], v[big] / ref.magnitude()[big, None], atol=1e-4
     )
-    _close_up_to_sign(g.quat_from_axis_angle(np.asarray(axis) * 5.0, angle), q)
+    _close_up_to_sign(rotations.quat_from_axis_angle(np.asarray(axis) * 5.0, angle), q)
 
 
 def test_from_axis_angle_matches_scipy_for_large_and_negative_angles():
@@ -121,7 +126,9 @@ def test_from_axis_angle_matches_scipy_for_large_and_negative_angles():
     angle = np.array([-2.5, 7.0, 4.0])
     ref = Rotation.from_rotvec(axis / np.linalg.norm(axis, axis=-1, keepdims=True) * angle[:, None])
     np.testing.assert_allclose(
-        g.quat_to_matrix(g.quat_from_axis_angle(axis, angle)), ref.as_matrix(), atol=ATOL
+        rotations.quat_to_matrix(rotations.quat_from_axis_angle(axis, angle)),
+        ref.as_matrix(),
+        atol=ATOL,
     )
 
 
@@ -129,10 +136,14 @@ def test_from_axis_angle_matches_scipy_for_large_and_negative_angles():
 @example(HALF_TURNS, HALF_TURNS)
 def test_geodesic_angle_matches_scipy(p, q):
     ref = (_rot(p).inv() * _rot(q)).magnitude()
-    np.testing.assert_allclose(g.quat_angle(p, q), ref, atol=1e-3)  # sqrt-like near 0 in f32
-    np.testing.assert_allclose(g.quat_angle(p, -3.0 * q), g.quat_angle(p, q), atol=1e-6)
+    np.testing.assert_allclose(
+        rotations.quat_angle(p, q), ref, atol=1e-3
+    )  # sqrt-like near 0 in f32
+    np.testing.assert_allclose(
+        rotations.quat_angle(p, -3.0 * q), rotations.quat_angle(p, q), atol=1e-6
+    )
     far = ref > 0.05
-    np.testing.assert_allclose(np.asarray(g.quat_angle(p, q))[far], ref[far], atol=1e-5)
+    np.testing.assert_allclose(np.asarray(rotations.quat_angle(p, q))[far], ref[far], atol=1e-5)
 
 
 @given(seeds, st.floats(0.05, 1.0))
@@ -143,13 +154,13 @@ def test_weighted_mean_matches_scipy(seed, spread):
     q = samples.as_quat(scalar_first=True) * rng.choice([-1.0, 1.0], size=(B, 1))
     w = rng.uniform(0.0, 1.0, size=B)
     ref = samples.mean(weights=w)
-    mean = g.quat_mean(q, w)
-    assert float(g.quat_angle(mean, ref.as_quat(scalar_first=True))) < 1e-3
+    mean = rotations.quat_mean(q, w)
+    assert float(rotations.quat_angle(mean, ref.as_quat(scalar_first=True))) < 1e-3
     assert float(np.asarray(mean)[0]) >= 0
     # Unweighted, and batched over leading dims.
-    stacked = g.quat_mean(np.stack([q, q[::-1]]), None)
+    stacked = rotations.quat_mean(np.stack([q, q[::-1]]), None)
     ref0 = samples.mean().as_quat(scalar_first=True)
-    assert np.all(np.asarray(g.quat_angle(stacked, ref0)) < 1e-3)
+    assert np.all(np.asarray(rotations.quat_angle(stacked, ref0)) < 1e-3)
 
 
 # ----------------------------------------------------------------------------- Euler angles
@@ -162,7 +173,7 @@ euler_angles = hnp.arrays(np.float64, (B, 3), elements=st.floats(-np.pi, np.pi))
 
 
 def test_euler_orders_are_the_24_scipy_orders():
-    assert sorted(g.EULER_ORDERS) == sorted(ALL_ORDERS)
+    assert sorted(rotations.EULER_ORDERS) == sorted(ALL_ORDERS)
 
 
 @pytest.mark.filterwarnings("ignore:Gimbal lock detected")
@@ -171,9 +182,9 @@ def test_euler_orders_are_the_24_scipy_orders():
 @given(angles=euler_angles)
 def test_euler_round_trips_match_scipy(order, angles):
     ref = Rotation.from_euler(order, angles)
-    np.testing.assert_allclose(g.euler_to_matrix(angles, order), ref.as_matrix(), atol=ATOL)
-    _close_up_to_sign(g.euler_to_quat(angles, order), ref.as_quat(scalar_first=True))
-    mine = np.asarray(g.matrix_to_euler(ref.as_matrix(), order), np.float64)
+    np.testing.assert_allclose(rotations.euler_to_matrix(angles, order), ref.as_matrix(), atol=ATOL)
+    _close_up_to_sign(rotations.euler_to_quat(angles, order), ref.as_quat(scalar_first=True))
+    mine = np.asarray(rotations.matrix_to_euler(ref.as_matrix(), order), np.float64)
     np.testing.assert_allclose(
         Rotation.from_euler(order, mine).as_matrix(), ref.as_matrix(), atol=5e-5
     )
@@ -186,9 +197,9 @@ def test_euler_round_trips_match_scipy(order, angles):
     diff = np.angle(np.exp(1j * (mine - ref_angles)))[free]
     assert np.abs(diff).max(initial=0.0) < 1e-3
     deg = np.rad2deg(angles)
-    q_deg = g.euler_to_quat(deg, order, degrees=True)
+    q_deg = rotations.euler_to_quat(deg, order, degrees=True)
     _close_up_to_sign(q_deg, ref.as_quat(scalar_first=True))
-    back = np.asarray(g.quat_to_euler(q_deg, order, degrees=True), np.float64)
+    back = np.asarray(rotations.quat_to_euler(q_deg, order, degrees=True), np.float64)
     np.testing.assert_allclose(
         Rotation.from_euler(order, back, degrees=True).as_matrix(), ref.as_matrix(), atol=5e-5
     )
@@ -200,7 +211,7 @@ def test_euler_gimbal_lock_round_trip(order):
     mids = [np.pi / 2, -np.pi / 2] if tait_bryan else [0.0, np.pi]
     angles = np.array([[0.3, m, -0.8] for m in mids] + [[-2.0, m, 1.1] for m in mids])
     ref = Rotation.from_euler(order, angles).as_matrix()
-    mine = np.asarray(g.matrix_to_euler(ref, order), np.float64)
+    mine = np.asarray(rotations.matrix_to_euler(ref, order), np.float64)
     np.testing.assert_allclose(Rotation.from_euler(order, mine).as_matrix(), ref, atol=5e-5)
     np.testing.assert_allclose(mine[:, 2], 0.0, atol=1e-6)  # third angle set to 0, as scipy
 
@@ -211,8 +222,12 @@ def test_bvh_zxy_channels_in_degrees():
     rz, rx, ry = (
         Rotation.from_euler(a, d, degrees=True).as_matrix() for a, d in zip("zxy", deg, strict=True)
     )
-    np.testing.assert_allclose(g.euler_to_matrix(deg, "ZXY", degrees=True), rz @ rx @ ry, atol=ATOL)
-    np.testing.assert_allclose(g.matrix_to_euler(rz @ rx @ ry, "ZXY", degrees=True), deg, atol=1e-3)
+    np.testing.assert_allclose(
+        rotations.euler_to_matrix(deg, "ZXY", degrees=True), rz @ rx @ ry, atol=ATOL
+    )
+    np.testing.assert_allclose(
+        rotations.matrix_to_euler(rz @ rx @ ry, "ZXY", degrees=True), deg, atol=1e-3
+    )
 
 
 # ----------------------------------------------------------------------------- SE(3), SE(2)
@@ -241,13 +256,13 @@ def _expm_se2(xi):
 @example(np.zeros((B, 6)), np.ones((B, 3)))
 @example(np.full((B, 6), 1e-4), np.ones((B, 3)))
 def test_se3_exp_log_apply_match_expm(xi, p):
-    T = g.SE3.exp(xi)
+    T = rigid.SE3.exp(xi)
     ref = np.stack([_expm_se3(x) for x in xi])
     np.testing.assert_allclose(T.as_matrix(), ref, atol=5e-5)
     np.testing.assert_allclose(T.log(), xi, atol=2e-4)
     ph = np.concatenate([p, np.ones((B, 1))], -1)
     np.testing.assert_allclose(T.apply(p), np.einsum("bij,bj->bi", ref, ph)[:, :3], atol=5e-4)
-    back = g.SE3.from_matrix(ref)
+    back = rigid.SE3.from_matrix(ref)
     np.testing.assert_allclose(back.as_matrix(), ref, atol=5e-5)
     np.testing.assert_allclose(T.rotation_matrix(), ref[:, :3, :3], atol=5e-5)
     np.testing.assert_allclose(T.translation(), ref[:, :3, 3], atol=5e-5)
@@ -269,18 +284,18 @@ def _assert_group_laws(group, a, b, c, size):
 
 @given(twists, twists, twists)
 def test_se3_group_laws(a, b, c):
-    _assert_group_laws(g.SE3, a, b, c, 4)
+    _assert_group_laws(rigid.SE3, a, b, c, 4)
     np.testing.assert_allclose(
-        g.SE3.identity((2, 3)).as_matrix(), np.broadcast_to(np.eye(4), (2, 3, 4, 4))
+        rigid.SE3.identity((2, 3)).as_matrix(), np.broadcast_to(np.eye(4), (2, 3, 4, 4))
     )
 
 
 def test_se3_from_rotation_and_translation_broadcasts():
     r = _random_rotations(3)
     t = np.arange(3.0 * B).reshape(B, 3)
-    T = g.SE3.from_rotation_and_translation(2.0 * r.as_quat(scalar_first=True), t)
+    T = rigid.SE3.from_rotation_and_translation(2.0 * r.as_quat(scalar_first=True), t)
     np.testing.assert_allclose(T.rotation_matrix(), r.as_matrix(), atol=ATOL)
-    shared = g.SE3.from_rotation_and_translation(np.array([0.0, 0, 0, 1]), t)
+    shared = rigid.SE3.from_rotation_and_translation(np.array([0.0, 0, 0, 1]), t)
     assert shared.wxyz_xyz.shape == (B, 7)
     np.testing.assert_allclose(shared.apply(np.ones(3)), t + np.array([-1.0, -1, 1]), atol=1e-6)
 
@@ -289,13 +304,13 @@ def test_se3_from_rotation_and_translation_broadcasts():
 @example(np.zeros((B, 3)), np.ones((B, 2)))
 @example(np.array([[1.0, 2, np.pi - 1e-3]] * B), np.ones((B, 2)))
 def test_se2_exp_log_apply_match_expm(xi, p):
-    T = g.SE2.exp(xi)
+    T = rigid.SE2.exp(xi)
     ref = np.stack([_expm_se2(x) for x in xi])
     np.testing.assert_allclose(T.as_matrix(), ref, atol=5e-5)
     np.testing.assert_allclose(T.log(), xi, atol=2e-4)
     ph = np.concatenate([p, np.ones((B, 1))], -1)
     np.testing.assert_allclose(T.apply(p), np.einsum("bij,bj->bi", ref, ph)[:, :2], atol=1e-3)
-    np.testing.assert_allclose(g.SE2.from_matrix(ref).as_matrix(), ref, atol=5e-5)
+    np.testing.assert_allclose(rigid.SE2.from_matrix(ref).as_matrix(), ref, atol=5e-5)
     np.testing.assert_allclose(T.rotation(), xi[:, 2], atol=1e-5)
     np.testing.assert_allclose(T.rotation_matrix(), ref[:, :2, :2], atol=5e-5)
     np.testing.assert_allclose(T.translation(), ref[:, :2, 2], atol=5e-5)
@@ -303,8 +318,8 @@ def test_se2_exp_log_apply_match_expm(xi, p):
 
 @given(twists2, twists2, twists2)
 def test_se2_group_laws(a, b, c):
-    _assert_group_laws(g.SE2, a, b, c, 3)
-    T = g.SE2.from_rotation_and_translation(a[:, 2], a[:, :2])
+    _assert_group_laws(rigid.SE2, a, b, c, 3)
+    T = rigid.SE2.from_rotation_and_translation(a[:, 2], a[:, :2])
     np.testing.assert_allclose(T.apply(np.zeros(2)), a[:, :2], atol=1e-6)
     np.testing.assert_allclose(T.rotation(), a[:, 2], atol=1e-5)
 
@@ -312,12 +327,12 @@ def test_se2_group_laws(a, b, c):
 def test_lie_groups_vmap_and_jit():
     xi = np.random.default_rng(0).normal(size=(B, 6))
     p = np.random.default_rng(1).normal(size=(B, 3))
-    T = g.SE3.exp(xi)
+    T = rigid.SE3.exp(xi)
     vm = jax.vmap(lambda t, x: t.apply(x))(T, p)
     np.testing.assert_allclose(vm, T.apply(p), atol=1e-6)
-    jitted = jax.jit(lambda x, y: (g.SE3.exp(x) @ g.SE3.exp(y)).log())(xi, xi[::-1])
-    np.testing.assert_allclose(jitted, (T @ g.SE3.exp(xi[::-1])).log(), atol=1e-5)
-    S = g.SE2.exp(xi[:, :3])
+    jitted = jax.jit(lambda x, y: (rigid.SE3.exp(x) @ rigid.SE3.exp(y)).log())(xi, xi[::-1])
+    np.testing.assert_allclose(jitted, (T @ rigid.SE3.exp(xi[::-1])).log(), atol=1e-5)
+    S = rigid.SE2.exp(xi[:, :3])
     np.testing.assert_allclose(jax.vmap(lambda s: s.log())(S), S.log(), atol=1e-6)
 
 
@@ -354,7 +369,7 @@ def _reference_krt(P):
 def test_projection_matrix_round_trip_matches_scipy_rq(seed, scale):
     K, R, t = _random_camera(seed)
     P = K @ np.concatenate([R, t[:, None]], axis=1)
-    cam = g.PerspectiveCamera.from_projection_matrix(scale * P)
+    cam = cameras.PerspectiveCamera.from_projection_matrix(scale * P)
     K_ref, R_ref, t_ref = _reference_krt(scale * P)
     for mine, ref, truth in [(cam.K, K_ref, K), (cam.R, R_ref, R), (cam.t, t_ref, t)]:
         np.testing.assert_allclose(ref, truth, rtol=1e-8, atol=1e-8)
@@ -366,7 +381,7 @@ def test_projection_matrix_round_trip_matches_scipy_rq(seed, scale):
 @given(seeds, hnp.arrays(np.float64, (B, 3), elements=st.floats(-1, 1)))
 def test_perspective_project_and_backproject(seed, X):
     K, R, t = _random_camera(seed)
-    cam = g.PerspectiveCamera(K, R, t)
+    cam = cameras.PerspectiveCamera(K, R, t)
     P = K @ np.concatenate([R, t[:, None]], axis=1)
     xh = np.concatenate([X, np.ones((B, 1))], -1) @ P.T
     np.testing.assert_allclose(cam.project(X), xh[:, :2] / xh[:, 2:], atol=1e-3, rtol=1e-5)
@@ -384,7 +399,7 @@ def test_perspective_project_and_backproject(seed, X):
 def test_orthographic_project_and_backproject(seed, s, X):
     R = _random_rotations(seed, 1).as_matrix()[0]
     t = np.array([320.0, 240.0])
-    cam = g.OrthographicCamera(s, R, t)
+    cam = cameras.OrthographicCamera(s, R, t)
     np.testing.assert_allclose(cam.project(X), s * (X @ R.T)[:, :2] + t, atol=1e-3, rtol=1e-5)
     origins, d = cam.backproject(cam.project(X))
     depth = np.asarray(cam.depth(X))
@@ -396,17 +411,19 @@ def test_orthographic_project_and_backproject(seed, s, X):
 def test_cameras_batch_under_vmap_and_jit():
     cams = [_random_camera(s) for s in range(4)]
     K, R, t = (np.stack(c) for c in zip(*cams, strict=True))
-    batch = g.PerspectiveCamera(K, R, t)
+    batch = cameras.PerspectiveCamera(K, R, t)
     X = np.random.default_rng(0).normal(size=(B, 3)) * 0.5
     pix = jax.vmap(lambda c: c.project(X))(batch)
     for i, (k, r, tt) in enumerate(cams):
-        np.testing.assert_allclose(pix[i], g.PerspectiveCamera(k, r, tt).project(X), atol=1e-4)
+        np.testing.assert_allclose(
+            pix[i], cameras.PerspectiveCamera(k, r, tt).project(X), atol=1e-4
+        )
     np.testing.assert_allclose(
         jax.jit(lambda c, x: c.project(x))(batch, X[:4]),
         jax.vmap(lambda c, x: c.project(x))(batch, X[:4]),
         atol=1e-4,
     )
-    decomposed = g.PerspectiveCamera.from_projection_matrix(batch.projection_matrix())
+    decomposed = cameras.PerspectiveCamera.from_projection_matrix(batch.projection_matrix())
     np.testing.assert_allclose(decomposed.K, K, rtol=1e-4, atol=2e-4)
 
 
@@ -418,31 +435,33 @@ _CAM = tuple(a.astype(np.float32) for a in _random_camera(3))
 
 
 def _se3_bundle(x):
-    T = g.SE3.exp(x)
+    T = rigid.SE3.exp(x)
     return jnp.concatenate([T.log(), T.apply(_P)])
 
 
 def _se2_bundle(x):
-    return jnp.concatenate([g.SE2.exp(x[:3]).log(), g.SE2.exp(x[3:]).apply(_P[:2])])
+    return jnp.concatenate([rigid.SE2.exp(x[:3]).log(), rigid.SE2.exp(x[3:]).apply(_P[:2])])
 
 
 def _so3_bundle(x):
-    return jnp.concatenate([g.quat_log(g.quat_exp(x[:3])), g.quat_exp(x[3:])])
+    return jnp.concatenate(
+        [rotations.quat_log(rotations.quat_exp(x[:3])), rotations.quat_exp(x[3:])]
+    )
 
 
 def _rotation_bundle(q):
     return jnp.concatenate(
         [
-            g.quat_to_matrix(q).ravel(),
-            g.matrix_to_quat(g.quat_to_matrix(q)),
-            g.quat_angle(q, _Q_REF)[None],
-            g.quat_to_euler(q, "ZXY"),
+            rotations.quat_to_matrix(q).ravel(),
+            rotations.matrix_to_quat(rotations.quat_to_matrix(q)),
+            rotations.quat_angle(q, _Q_REF)[None],
+            rotations.quat_to_euler(q, "ZXY"),
         ]
     )
 
 
 def _mean_of_cluster(qs):
-    return g.quat_mean(qs, np.arange(1.0, B + 1.0))
+    return rotations.quat_mean(qs, np.arange(1.0, B + 1.0))
 
 
 def _camera_bundle(x):
@@ -450,9 +469,9 @@ def _camera_bundle(x):
     points = x[:6].reshape(2, 3)
     return jnp.concatenate(
         [
-            g.PerspectiveCamera(K, R, x[6:9]).project(points).ravel() / 100.0,
-            g.OrthographicCamera(2.0, R, t[:2]).project(points).ravel(),
-            g.PerspectiveCamera(K, R, t).backproject(300.0 + 100.0 * x[9:11]).directions,
+            cameras.PerspectiveCamera(K, R, x[6:9]).project(points).ravel() / 100.0,
+            cameras.OrthographicCamera(2.0, R, t[:2]).project(points).ravel(),
+            cameras.PerspectiveCamera(K, R, t).backproject(300.0 + 100.0 * x[9:11]).directions,
         ]
     )
 
@@ -503,12 +522,12 @@ def test_rotation_and_camera_gradients_match_finite_differences():
 
 def _identity_terms(x):
     """Functions that are not differentiable at the identity (|.|-like or gimbal lock)."""
-    q = g.quat_exp(x)
+    q = rotations.quat_exp(x)
     return jnp.stack(
         [
-            g.quat_angle(q, np.array([1.0, 0, 0, 0], np.float32)),
-            g.quat_to_axis_angle(q).angle,
-            g.quat_to_euler(q, "ZYZ").sum(),
+            rotations.quat_angle(q, np.array([1.0, 0, 0, 0], np.float32)),
+            rotations.quat_to_axis_angle(q).angle,
+            rotations.quat_to_euler(q, "ZYZ").sum(),
         ]
     )
 
@@ -525,27 +544,31 @@ def test_gradients_are_finite_at_the_identity():
 def test_public_functions_work_under_jit_and_vmap():
     q = _random_rotations(5).as_quat(scalar_first=True)
     v = np.random.default_rng(2).normal(size=(B, 3))
-    np.testing.assert_allclose(jax.jit(g.quat_rotate)(q, v), g.quat_rotate(q, v), atol=1e-6)
-    np.testing.assert_allclose(jax.vmap(g.quat_rotate)(q, v), g.quat_rotate(q, v), atol=1e-6)
     np.testing.assert_allclose(
-        jax.jit(lambda m: g.matrix_to_euler(m, "ZXY"))(g.quat_to_matrix(q)),
-        g.quat_to_euler(q, "ZXY"),
+        jax.jit(rotations.quat_rotate)(q, v), rotations.quat_rotate(q, v), atol=1e-6
+    )
+    np.testing.assert_allclose(
+        jax.vmap(rotations.quat_rotate)(q, v), rotations.quat_rotate(q, v), atol=1e-6
+    )
+    np.testing.assert_allclose(
+        jax.jit(lambda m: rotations.matrix_to_euler(m, "ZXY"))(rotations.quat_to_matrix(q)),
+        rotations.quat_to_euler(q, "ZXY"),
         atol=1e-5,
     )
     # Value checks are skipped for tracers: a traced zero quaternion does not raise.
-    assert jax.jit(g.quat_normalize)(jnp.zeros(4)).shape == (4,)
+    assert jax.jit(rotations.quat_normalize)(jnp.zeros(4)).shape == (4,)
 
 
 def test_second_call_with_new_data_does_not_retrace():
     q = _random_rotations(7).as_quat(scalar_first=True)
     v = np.ones((B, 3))
-    g.quat_rotate(q, v)
+    rotations.quat_rotate(q, v)
     before = rm.quat_rotate._cache_size()
-    g.quat_rotate(-q, 2 * v)
-    g.quat_to_euler(q, "XYZ")
+    rotations.quat_rotate(-q, 2 * v)
+    rotations.quat_to_euler(q, "XYZ")
     n_euler = rm.quat_to_euler._cache_size()
-    g.quat_to_euler(-q, "XYZ")
-    g.quat_to_euler(q, "zyz")  # the order is data, not a static argument
+    rotations.quat_to_euler(-q, "XYZ")
+    rotations.quat_to_euler(q, "zyz")  # the order is data, not a static argument
     assert rm.quat_rotate._cache_size() == before
     assert rm.quat_to_euler._cache_size() == n_euler
 
@@ -555,68 +578,74 @@ def test_second_call_with_new_data_does_not_retrace():
 _EYE = np.eye(3)
 _K = np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]])
 _BAD = [
-    (lambda: g.quat_multiply(np.ones(3), np.ones(4)), r"p: expected shape \(\.\.\., 4\)"),
-    (lambda: g.quat_rotate(np.ones(4), np.ones(4)), r"v: expected shape \(\.\.\., 3\)"),
-    (lambda: g.quat_normalize(np.zeros((2, 4))), "q: expected nonzero"),
-    (lambda: g.quat_to_matrix(np.array([1.0, np.nan, 0, 0])), "q: contains NaN"),
-    (lambda: g.quat_angle(np.ones(4), np.zeros(4)), "q: expected nonzero"),
-    (lambda: g.matrix_to_quat(2 * _EYE), "R: expected orthonormal"),
-    (lambda: g.matrix_to_quat(np.diag([1.0, 1, -1])), "R: expected proper rotations"),
-    (lambda: g.matrix_to_quat(np.eye(4)), r"R: expected shape \(\.\.\., 3, 3\)"),
-    (lambda: g.euler_to_matrix(np.zeros(3), "XXY"), "order: expected one of"),
-    (lambda: g.euler_to_matrix(np.zeros(3), "Xyz"), "order: expected one of"),
-    (lambda: g.matrix_to_euler(_EYE, "abc"), "order: expected one of"),
-    (lambda: g.euler_to_quat(np.zeros(2), "XYZ"), "angles: expected shape"),
-    (lambda: g.quat_from_axis_angle(np.zeros(3), 1.0), "axis: expected nonzero"),
-    (lambda: g.quat_exp(np.ones(4)), "rotvec: expected shape"),
-    (lambda: g.quat_mean(np.ones(4)), r"q: expected shape \(\.\.\., N, 4\)"),
+    (lambda: rotations.quat_multiply(np.ones(3), np.ones(4)), r"p: expected shape \(\.\.\., 4\)"),
+    (lambda: rotations.quat_rotate(np.ones(4), np.ones(4)), r"v: expected shape \(\.\.\., 3\)"),
+    (lambda: rotations.quat_normalize(np.zeros((2, 4))), "q: expected nonzero"),
+    (lambda: rotations.quat_to_matrix(np.array([1.0, np.nan, 0, 0])), "q: contains NaN"),
+    (lambda: rotations.quat_angle(np.ones(4), np.zeros(4)), "q: expected nonzero"),
+    (lambda: rotations.matrix_to_quat(2 * _EYE), "R: expected orthonormal"),
+    (lambda: rotations.matrix_to_quat(np.diag([1.0, 1, -1])), "R: expected proper rotations"),
+    (lambda: rotations.matrix_to_quat(np.eye(4)), r"R: expected shape \(\.\.\., 3, 3\)"),
+    (lambda: rotations.euler_to_matrix(np.zeros(3), "XXY"), "order: expected one of"),
+    (lambda: rotations.euler_to_matrix(np.zeros(3), "Xyz"), "order: expected one of"),
+    (lambda: rotations.matrix_to_euler(_EYE, "abc"), "order: expected one of"),
+    (lambda: rotations.euler_to_quat(np.zeros(2), "XYZ"), "angles: expected shape"),
+    (lambda: rotations.quat_from_axis_angle(np.zeros(3), 1.0), "axis: expected nonzero"),
+    (lambda: rotations.quat_exp(np.ones(4)), "rotvec: expected shape"),
+    (lambda: rotations.quat_mean(np.ones(4)), r"q: expected shape \(\.\.\., N, 4\)"),
     (
-        lambda: g.quat_mean(np.ones((3, 4)), np.array([1.0, -1, 1])),
+        lambda: rotations.quat_mean(np.ones((3, 4)), np.array([1.0, -1, 1])),
         "weights: expected non-negative",
     ),
-    (lambda: g.quat_mean(np.ones((3, 4)), np.zeros(3)), "weights: expected a positive sum"),
-    (lambda: g.quat_mean(np.ones((3, 4)), np.ones(2)), "weights: expected shape"),
-    (lambda: g.SE3(np.zeros(7)), "wxyz_xyz: expected a unit-norm"),
-    (lambda: g.SE3(np.ones(6)), "wxyz_xyz: expected shape"),
-    (lambda: g.SE3.exp(np.ones(5)), "tangent: expected shape"),
-    (lambda: g.SE3.from_matrix(np.ones((4, 4))), "matrix: expected orthonormal"),
-    (lambda: g.SE3.from_matrix(np.eye(4) + np.eye(4, k=-3)), r"matrix: expected the last row"),
+    (lambda: rotations.quat_mean(np.ones((3, 4)), np.zeros(3)), "weights: expected a positive sum"),
+    (lambda: rotations.quat_mean(np.ones((3, 4)), np.ones(2)), "weights: expected shape"),
+    (lambda: rigid.SE3(np.zeros(7)), "wxyz_xyz: expected a unit-norm"),
+    (lambda: rigid.SE3(np.ones(6)), "wxyz_xyz: expected shape"),
+    (lambda: rigid.SE3.exp(np.ones(5)), "tangent: expected shape"),
+    (lambda: rigid.SE3.from_matrix(np.ones((4, 4))), "matrix: expected orthonormal"),
+    (lambda: rigid.SE3.from_matrix(np.eye(4) + np.eye(4, k=-3)), r"matrix: expected the last row"),
     (
-        lambda: g.SE3.from_rotation_and_translation(np.zeros(4), np.zeros(3)),
+        lambda: rigid.SE3.from_rotation_and_translation(np.zeros(4), np.zeros(3)),
         "rotation: expected nonzero",
     ),
-    (lambda: g.SE3.identity().apply(np.ones(2)), "points: expected shape"),
-    (lambda: g.SE2(np.array([2.0, 0, 0, 0])), "unit_complex_xy: expected a unit-norm"),
-    (lambda: g.SE2.exp(np.ones(4)), "tangent: expected shape"),
-    (lambda: g.SE2.from_matrix(np.diag([1.0, -1, 1])), "matrix: expected proper rotations"),
-    (lambda: g.SE2.identity().apply(np.ones(3)), "points: expected shape"),
-    (lambda: g.SE2.from_rotation_and_translation(np.nan, np.zeros(2)), "theta: contains NaN"),
-    (lambda: g.PerspectiveCamera(np.zeros((3, 3)), _EYE, np.zeros(3)), "K: expected nonsingular"),
-    (lambda: g.PerspectiveCamera(_K, -_EYE, np.zeros(3)), "R: expected proper"),
-    (lambda: g.PerspectiveCamera(_K, _EYE, np.zeros(2)), r"t: expected shape \(\.\.\., 3\)"),
+    (lambda: rigid.SE3.identity().apply(np.ones(2)), "points: expected shape"),
+    (lambda: rigid.SE2(np.array([2.0, 0, 0, 0])), "unit_complex_xy: expected a unit-norm"),
+    (lambda: rigid.SE2.exp(np.ones(4)), "tangent: expected shape"),
+    (lambda: rigid.SE2.from_matrix(np.diag([1.0, -1, 1])), "matrix: expected proper rotations"),
+    (lambda: rigid.SE2.identity().apply(np.ones(3)), "points: expected shape"),
+    (lambda: rigid.SE2.from_rotation_and_translation(np.nan, np.zeros(2)), "theta: contains NaN"),
     (
-        lambda: g.PerspectiveCamera(_K, np.stack([_EYE, _EYE]), np.zeros(3)),
+        lambda: cameras.PerspectiveCamera(np.zeros((3, 3)), _EYE, np.zeros(3)),
+        "K: expected nonsingular",
+    ),
+    (lambda: cameras.PerspectiveCamera(_K, -_EYE, np.zeros(3)), "R: expected proper"),
+    (lambda: cameras.PerspectiveCamera(_K, _EYE, np.zeros(2)), r"t: expected shape \(\.\.\., 3\)"),
+    (
+        lambda: cameras.PerspectiveCamera(_K, np.stack([_EYE, _EYE]), np.zeros(3)),
         "t: expected equal leading",
     ),
     (
-        lambda: g.PerspectiveCamera.from_projection_matrix(np.ones((3, 3))),
+        lambda: cameras.PerspectiveCamera.from_projection_matrix(np.ones((3, 3))),
         r"P: expected shape \(\.\.\., 3, 4\)",
     ),
-    (lambda: g.PerspectiveCamera.from_projection_matrix(np.ones((3, 4))), "P: expected a rank-3"),
     (
-        lambda: g.PerspectiveCamera.from_projection_matrix(np.full((3, 4), np.nan)),
+        lambda: cameras.PerspectiveCamera.from_projection_matrix(np.ones((3, 4))),
+        "P: expected a rank-3",
+    ),
+    (
+        lambda: cameras.PerspectiveCamera.from_projection_matrix(np.full((3, 4), np.nan)),
         "P: contains NaN",
     ),
     (
-        lambda: g.PerspectiveCamera(_K, _EYE, np.zeros(3)).project(np.ones((2, 2))),
+        lambda: cameras.PerspectiveCamera(_K, _EYE, np.zeros(3)).project(np.ones((2, 2))),
         "points: expected shape",
     ),
     (
-        lambda: g.PerspectiveCamera(_K, _EYE, np.zeros(3)).backproject(np.ones(3)),
+        lambda: cameras.PerspectiveCamera(_K, _EYE, np.zeros(3)).backproject(np.ones(3)),
         "pixels: expected shape",
     ),
-    (lambda: g.OrthographicCamera(-1.0, _EYE, np.zeros(2)), "scale: expected positive"),
-    (lambda: g.OrthographicCamera(1.0, _EYE[:2], np.zeros(2)), "R: expected shape"),
+    (lambda: cameras.OrthographicCamera(-1.0, _EYE, np.zeros(2)), "scale: expected positive"),
+    (lambda: cameras.OrthographicCamera(1.0, _EYE[:2], np.zeros(2)), "R: expected shape"),
 ]
 
 

@@ -16,15 +16,13 @@ from jaxpose.core.gmm import (
     gaussian_entropy,
     kl_diag,
     kl_full,
-    kl_update,
     log_prob,
     marginal,
     moment_match,
-    prune,
-    reestimate,
     sample,
     sample_conditional,
 )
+from jaxpose.core.gmm_update import kl_update, prune, reestimate
 
 
 def _params(seed, k=4, d=3):

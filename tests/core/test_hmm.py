@@ -15,13 +15,8 @@ from dynamax.hidden_markov_model import hmm_posterior_mode
 from hmmlearn import _hmmc
 
 from jaxpose.core import hmm
-from jaxpose.core.hmm import (
-    Decoding,
-    SparseTransitions,
-    estimate_transitions,
-    max_sum,
-    max_sum_batch,
-)
+from jaxpose.core.hmm import Decoding, max_sum, max_sum_batch
+from jaxpose.core.hmm_transitions import SparseTransitions, estimate_transitions
 
 RTOL, ATOL = 1e-5, 1e-4
 SCHEDULES = ("sequential", "associative")

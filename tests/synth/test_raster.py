@@ -8,7 +8,7 @@ from scipy import ndimage
 from scipy.spatial.transform import Rotation
 from trimesh.ray.ray_triangle import ray_triangle_id
 
-from jaxpose.core.geometry import OrthographicCamera, PerspectiveCamera
+from jaxpose.core.cameras import OrthographicCamera, PerspectiveCamera
 from jaxpose.synth.raster import rasterize, rasterize_scene
 
 SIZE = (120, 160)

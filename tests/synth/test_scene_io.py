@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from jaxpose.core.geometry import OrthographicCamera, PerspectiveCamera
+from jaxpose.core.cameras import OrthographicCamera, PerspectiveCamera
 from jaxpose.synth import scene_io
 
 

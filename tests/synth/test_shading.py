@@ -6,7 +6,7 @@ import pytest
 import trimesh
 from scipy import ndimage
 
-from jaxpose.core.geometry import OrthographicCamera, PerspectiveCamera
+from jaxpose.core.cameras import OrthographicCamera, PerspectiveCamera
 from jaxpose.synth.shading import (
     CylindricalTexture,
     DirectionalLight,
