@@ -42,7 +42,18 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Ellipse
 
-from jaxpose.body import anthropometry, clothing, elliptic, mocap, parts10, priors, shape, tapered
+from jaxpose.body import (
+    anthropometry,
+    clothing,
+    elliptic,
+    landmarks,
+    mesher,
+    mocap,
+    parts10,
+    parts15,
+    priors,
+    tapered,
+)
 from jaxpose.body.joints import JOINT_INDEX, SEMANTIC_JOINTS, joint_indices
 from jaxpose.core.cameras import OrthographicCamera
 from jaxpose.synth import people, rig, shading
@@ -62,7 +73,7 @@ code(
     '''# Bones of the semantic skeleton: the 15 parts of the procedural body plus the lateral bones
 # from the neck to the shoulders and from the pelvis to the hips.
 LATERAL = [("neck", "l_shoulder"), ("neck", "r_shoulder"), ("pelvis", "l_hip"), ("pelvis", "r_hip")]
-BONES = list(shape.PART_JOINTS) + [joint_indices(pair) for pair in LATERAL]
+BONES = list(parts15.PART_JOINTS) + [joint_indices(pair) for pair in LATERAL]
 PART10_BONES = [joint_indices(pair) for pair in parts10.PART_JOINTS + tuple(LATERAL)]
 SIDE_COLOURS = {"l_": "tab:red", "r_": "tab:blue"}
 
@@ -378,7 +389,7 @@ md(
 `jaxpose.body.anthropometry` holds sex-specific means and standard deviations of 22
 measurements (ANSUR II, Gordon et al. 2014; see the module docstring for the table and its
 caveat) and draws correlated parameter vectors from a two-factor model.
-`jaxpose.body.shape.build_body` deforms one watertight template mesh to each parameter vector,
+`jaxpose.body.mesher.build_body` deforms one watertight template mesh to each parameter vector,
 so every body has the same vertices, 15 part labels, skinning weights and 73 landmarks (the
 "registered scan" population of paper 002 sec. 3). Below, three female and three male bodies
 are rendered with the test world's z-buffer rasteriser (`jaxpose.synth.shading.render_rgbd`)
@@ -390,8 +401,8 @@ at one scale."""
 code(
     '''sexes = ("female", "male")
 draws = {sex: anthropometry.sample_parameters(seed, sex, 3) for seed, sex in enumerate(sexes)}
-bodies = [shape.build_body(p, sex) for sex in sexes for p in draws[sex]]
-PART_COLOURS = plt.cm.tab20(np.arange(len(shape.PARTS15)))[:, :3]
+bodies = [mesher.build_body(p, sex) for sex in sexes for p in draws[sex]]
+PART_COLOURS = plt.cm.tab20(np.arange(len(parts15.PARTS15)))[:, :3]
 VIEWS = {"front": (0.0, 0.0, 1.0), "side": (1.0, 0.0, 0.0)}  # camera direction from the body
 EXTENTS = {"front": (2.1, 1.45), "side": (2.1, 0.8)}  # (height, width) of the field, metres
 
@@ -432,14 +443,14 @@ for i, body in enumerate(bodies):
     stature = np.ptp(np.asarray(body.vertices)[:, 1])
     axes[row, 2 * col].set_title(f"{body.sex} {col + 1}: {stature:.2f} m", loc="left")
 handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in PART_COLOURS]
-fig.legend(handles, shape.PARTS15, loc="lower center", ncol=8, fontsize=8)
+fig.legend(handles, parts15.PARTS15, loc="lower center", ncol=8, fontsize=8)
 fig.tight_layout(rect=(0, 0.06, 1, 1))'''
 )
 
 md(
     """Stature and girths of the six bodies: the anthropometric parameter (target) and the value
 measured on the mesh (height of the rest-pose mesh; perimeters of slices normal to the bone at
-`shape.GIRTH_SITES`, `shape.measure_girths`), in centimetres."""
+`mesher.GIRTH_SITES`, `mesher.measure_girths`), in centimetres."""
 )
 
 code(
@@ -454,7 +465,7 @@ print(f"{'body':<9} {'stature':>15}" + "".join(f" {n.split('_circ')[0]:>15}" for
 print(f"{'':<9} {'param / mesh':>15}" + f" {'param / mesh':>15}" * len(names))
 for i, body in enumerate(bodies):
     p = dict(zip(anthropometry.PARAMETER_NAMES, np.asarray(body.parameters), strict=True))
-    girths = shape.measure_girths(body)
+    girths = mesher.measure_girths(body)
     height = np.ptp(np.asarray(body.vertices)[:, 1])
     cells = [f"{100 * p['stature']:6.1f} / {100 * height:6.1f}"]
     cells += [f"{100 * p[n]:6.1f} / {100 * girths[n]:6.1f}" for n in names]
@@ -500,7 +511,7 @@ for ax, view in zip(axes, VIEWS, strict=True):
     ax.scatter(*uv[seen].T, s=18, c="k", edgecolors="w", linewidths=0.5)
     ax.scatter(*uv[~seen].T, s=18, facecolors="none", edgecolors="k", linewidths=0.8)
     for name in named:
-        i = shape.LANDMARK_NAMES.index(name)
+        i = landmarks.LANDMARK_NAMES.index(name)
         if seen[i]:
             ax.annotate(name, uv[i], xytext=(4, -4), textcoords="offset points", fontsize=7)
     ax.set_title(f"{view}: {seen.sum()} of {len(marks)} landmarks visible")

@@ -3,7 +3,7 @@
 A body is described by one flat parameter vector (``PARAMETER_NAMES``, all in metres): stature,
 the vertical segments that stack up to it, breadths, limb segment lengths and girths. This is the
 "anthropometric skeleton and shape" that paper 002 (Kanaujia et al., section 3) learns from the
-CAESAR scans; here it drives :func:`jaxpose.body.shape.build_body`.
+CAESAR scans; here it drives :func:`jaxpose.body.mesher.build_body`.
 
 Source of the means and standard deviations
 -------------------------------------------

@@ -8,7 +8,7 @@ keeps correspondence across bodies. The backpack follows paper 002 section 7.1: 
 box rigidly attached to the torso, here a closed rounded superellipsoid whose depth tapers with
 height (``taper``), placed behind the back and skinned to the torso alone.
 
-Units: metres; rest pose conventions of :mod:`jaxpose.body.shape`.
+Units: metres; rest pose conventions of :mod:`jaxpose.body.mesher`.
 """
 
 from __future__ import annotations
@@ -22,9 +22,10 @@ import trimesh
 from jaxtyping import Array, Float
 
 from jaxpose._checks import check_array, check_int, check_nonnegative, check_positive
-from jaxpose.body import shape
+from jaxpose.body import mesher, parts15, skinning
 from jaxpose.body.joints import JOINT_INDEX
-from jaxpose.body.shape import PART_INDEX, PARTS15, BodyMesh
+from jaxpose.body.mesher import BodyMesh
+from jaxpose.body.parts15 import PART_INDEX, PARTS15
 
 __all__ = [
     "Layer",
@@ -106,11 +107,11 @@ def inflate(body: BodyMesh, thickness: Mapping[str, Any], *, material: int = 0,
     if keep.shape[0] == 0:
         raise ValueError("thickness: the named parts select no faces")
     used = np.unique(keep)
-    mesh = shape.to_trimesh(body)
+    mesh = mesher.to_trimesh(body)
     normals = np.asarray(mesh.vertex_normals)[used]
     x = np.asarray(body.vertices, np.float64)[used]
     w = np.asarray(body.skin_weights, np.float64)[used]
-    coords = shape.bone_coordinates(x, body.joints)
+    coords = parts15.bone_coordinates(x, body.joints)
     labels = np.asarray(body.part_labels)[used]
     t = np.zeros(used.size)
     own = np.zeros(used.size)
@@ -229,7 +230,7 @@ def dress(body: BodyMesh, *layers: Layer) -> DressedBody:
 def pose_dressed(dressed: DressedBody, joints_target: Any) -> tuple[Array, list[Array], Array]:
     """Pose a dressed body like ``joints_target`` ``(..., 21, 3)``.
 
-    The part rotations are retargeted once (:func:`jaxpose.body.shape.retarget_rotations`) and
+    The part rotations are retargeted once (:func:`jaxpose.body.skinning.retarget_rotations`) and
     every surface is skinned with them, so body and layers move consistently.
 
     Returns:
@@ -237,10 +238,10 @@ def pose_dressed(dressed: DressedBody, joints_target: Any) -> tuple[Array, list[
         joints ``(..., 21, 3)``.
     """
     body = dressed.body
-    rot, root = shape.retarget_rotations(body, joints_target)
-    verts, joints = shape.pose_body_rotations(body, rot, root)
+    rot, root = skinning.retarget_rotations(body, joints_target)
+    verts, joints = skinning.pose_body_rotations(body, rot, root)
     layers = [
-        shape.blend_skin(body, layer.vertices, layer.skin_weights, rot, root)[0]
+        skinning.blend_skin(body, layer.vertices, layer.skin_weights, rot, root)[0]
         for layer in dressed.layers
     ]
     return verts, layers, joints

@@ -68,15 +68,16 @@ from jaxpose.body.kinematic_tree import (
     KinematicTree,
     Revolute,
     chain,
-    frame_from_axes,
     limb_revolutes,
     limit_ramp,
     local_rotations,
     points_on_parts,
+    torso_axes,
 )
 from jaxpose.body.parts10 import PART_NAMES, PART_PARENTS
 from jaxpose.core.lsq import multistart_least_squares
 from jaxpose.core.rotations import matrix_to_euler
+from jaxpose.core.vectors import unit_vectors
 
 __all__ = [
     "PARTS",
@@ -209,7 +210,7 @@ class EllipticBody(eqx.Module):
             ]
             return float(np.median(np.concatenate(lengths)))
 
-        rot = np.asarray(_trunk_frame(jnp.asarray(j, jnp.float32)), np.float64)
+        rot = np.asarray(torso_axes(jnp.asarray(j, jnp.float32)), np.float64)
         local = np.einsum("fji,fkj->fki", rot, j - j[:, idx["pelvis"]][:, None])
         med = np.median(local, axis=0)
         trunk = float(np.median(np.linalg.norm(local[:, idx["neck"]], axis=-1)))
@@ -365,7 +366,7 @@ def _surface(body: EllipticBody, dof, part, u, theta):
     along = jnp.asarray(_AXIS_DIR)[part] * u * body.length[part]
     local = jnp.stack([a * c, along, b * s], axis=-1)
     normal = jnp.stack([c / a, jnp.zeros_like(c), s / b], axis=-1)
-    normal = normal / jnp.linalg.norm(normal, axis=-1, keepdims=True)
+    normal = unit_vectors(normal)
     batch = dof.shape[:-1] + local.shape
     points = points_on_parts(R, t, part, jnp.broadcast_to(local, batch))
     normals = jnp.einsum("...nij,...nj->...ni", R[..., part, :, :], normal)
@@ -465,15 +466,6 @@ def sample_surface(body: EllipticBody, n_len: int, n_ang: int) -> SurfaceCoords:
 # ----------------------------------------------------------------------------- mocap fit
 
 
-def _trunk_frame(joints: Float[Array, "... 21 3"]) -> Float[Array, "... 3 3"]:
-    """Trunk rotation from mocap joints: ``y`` pelvis to neck, ``x`` towards the left hip."""
-    j = JOINT_INDEX
-    return frame_from_axes(
-        joints[..., j["neck"], :] - joints[..., j["pelvis"], :],
-        joints[..., j["l_hip"], :] - joints[..., j["r_hip"], :],
-    )
-
-
 _LIMBS = (  # (proximal, middle, distal joint, first DOF index, hinge axis sign)
     ("l_shoulder", "l_elbow", "l_wrist", 6, -1.0),
     ("r_shoulder", "r_elbow", "r_wrist", 10, -1.0),
@@ -523,7 +515,7 @@ def _initial_dof(joints: Float[Array, "F 21 3"], rotation: float | None) -> Floa
     (radians) unless it is ``None``.
     """
     j = JOINT_INDEX
-    trunk = _trunk_frame(joints)
+    trunk = torso_axes(joints)
     columns = [joints[:, j["pelvis"]], matrix_to_euler(trunk, "YXZ")]
     for prox, mid, dist, first, hinge in _LIMBS:
         upper = joints[:, j[mid]] - joints[:, j[prox]]

@@ -34,6 +34,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from jaxpose.body.joints import JOINT_INDEX
+from jaxpose.core.vectors import unit_vectors
+
 __all__ = [
     "RANGE_OF_MOTION_DEG",
     "Revolute",
@@ -41,6 +44,7 @@ __all__ = [
     "anatomical",
     "limb_revolutes",
     "frame_from_axes",
+    "torso_axes",
     "local_rotations",
     "chain",
     "points_on_parts",
@@ -153,13 +157,23 @@ def frame_from_axes(
 ) -> Float[Array, "... 3 3"]:
     """Rotation whose columns are the part frame's axes ``(x, y, z)`` in the world: ``y`` along
     ``up``, ``x`` along ``left`` made orthogonal to it, ``z = x cross y`` (forward)."""
-    up = _unit(up)
-    left = _unit(left - jnp.sum(left * up, axis=-1, keepdims=True) * up)
+    up = unit_vectors(up)
+    left = unit_vectors(left - jnp.sum(left * up, axis=-1, keepdims=True) * up)
     return jnp.stack([left, up, jnp.cross(left, up)], axis=-1)
 
 
-def _unit(v: Array) -> Array:
-    return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+def torso_axes(joints: Float[Array, "... 21 3"]) -> Float[Array, "... 3 3"]:
+    """The torso's world rotation from mocap semantic joints (``SEMANTIC_JOINTS`` order).
+
+    :func:`frame_from_axes` with ``y`` from the pelvis to the neck and ``x`` towards the left
+    hip (the hip line made orthogonal to ``y``), ``z = x cross y`` forward: the root frame of
+    paper 000's ten-part body (:mod:`jaxpose.body.parts10`) and of paper 001's trunk
+    (:mod:`jaxpose.body.elliptic`), read off the same three joints the mocap always has.
+    """
+    return frame_from_axes(
+        joints[..., JOINT_INDEX["neck"], :] - joints[..., JOINT_INDEX["pelvis"], :],
+        joints[..., JOINT_INDEX["l_hip"], :] - joints[..., JOINT_INDEX["r_hip"], :],
+    )
 
 
 def _axis_rotations(axes: np.ndarray, angles: Float[Array, "... A"]) -> Float[Array, "... A 3 3"]:

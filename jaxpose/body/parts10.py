@@ -67,6 +67,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from jaxpose._checks import check_array, host_values
 from jaxpose.body.joints import SEMANTIC_JOINTS, joint_indices, swap_left_right
+from jaxpose.body.kinematic_tree import torso_axes
 from jaxpose.core.rotations import (
     matrix_to_quat,
     quat_canonical,
@@ -76,6 +77,7 @@ from jaxpose.core.rotations import (
     quat_rotate,
     quat_to_matrix,
 )
+from jaxpose.core.vectors import unit_vectors
 
 __all__ = [
     "PART_NAMES",
@@ -284,17 +286,8 @@ def _check_with(name: str, check, x: Array) -> None:
         raise ValueError(f"{name}: {str(err).split(': ', 1)[-1]}") from None
 
 
-def _normalise(v: Array) -> Array:
-    return v / jnp.linalg.norm(v, axis=-1, keepdims=True)
-
-
 def _torso_frame(joints: Array) -> TorsoFrame:
-    pelvis = joints[..., _PELVIS, :]
-    y = _normalise(joints[..., _NECK, :] - pelvis)
-    hips = joints[..., _L_HIP, :] - joints[..., _R_HIP, :]
-    x = _normalise(hips - jnp.sum(hips * y, axis=-1, keepdims=True) * y)
-    z = jnp.cross(x, y)
-    return TorsoFrame(pelvis, jnp.stack([x, y, z], axis=-1))
+    return TorsoFrame(joints[..., _PELVIS, :], torso_axes(joints))
 
 
 def _to_torso(frame: TorsoFrame, v: Array) -> Array:
@@ -372,7 +365,7 @@ def torso_rotation(
 def _to_quaternions(joints: Array) -> Array:
     frame = _torso_frame(joints)
     d = _to_torso(frame, joints[..., _END, :] - joints[..., _START, :])
-    quats = _swing(_normalise(d))
+    quats = _swing(unit_vectors(d))
     return quats.at[..., 0, :].set(_split_heading(frame.rotation).lean)
 
 

@@ -11,13 +11,15 @@ first), the mixtures are :class:`jaxpose.core.gmm.GMM` fitted by EM
 tree log-likelihood on the test clips (sec. 5 of the paper trains on ~4500 HumanEva frames and
 does not report ``K``).
 
-The shipped fit (17 training trials, 5279 frames at 30 fps; 10 test trials, 2949 frames) uses
-one ``K = 15`` for every mixture, the best of ``K = 1..16`` for the whole tree (the best ``K``
-of the edges taken one by one lies between 12 and 16, so one value loses little and keeps the
-search's shapes uniform); held-out mean log-likelihood per frame: tree 61.86, independent
-58.79 nats. The variance floor (``FitConfig.var_floor``) matters more than ``K``: below the
-accuracy of the mocap joint directions the 8-D edge mixtures overfit and lose to the
-independent model on held-out frames.
+The fit uses one ``K`` for every mixture, the one of ``K_GRID`` with the best held-out
+tree log-likelihood for the whole tree (:func:`select_k`): one value keeps the search's shapes
+uniform. The shipped file records what produced it and how well it did, so read the figures
+from it rather than from here: ``k``, the ``train_clips`` / ``test_clips`` and their frame
+counts, the ``config_*`` of :class:`FitConfig`, and the held-out mean log-likelihoods per frame
+``heldout_tree`` and ``heldout_independent`` (nats), with the whole ``table_*`` of the ``K``
+sweep (``np.load(DEFAULT_PATH)``). The variance floor (``FitConfig.var_floor``) matters more
+than ``K``: below the accuracy of the mocap joint directions the 8-D edge mixtures overfit and
+lose to the independent model on held-out frames.
 
 The tree model scores a body by ``log p(X) = log p(x_torso) + sum_{(i,j)} log p(x_i | x_j)``;
 the torso term is a mixture over the torso's heading-free lean. For comparison the
@@ -61,9 +63,9 @@ from jaxpose.body.parts10 import (
     to_quaternions,
     torso_rotation,
 )
-from jaxpose.core.rotations import quat_canonical, quat_normalize
 from jaxpose.core.gmm import GMM, condition, log_prob, marginal, sample_conditional
 from jaxpose.core.gmm_fit import fit_em
+from jaxpose.core.rotations import quat_canonical, quat_normalize
 
 __all__ = [
     "FORMAT_VERSION",
@@ -216,10 +218,6 @@ def _torso_arg(torso_quat: ArrayLike | None, n: int) -> Array:
     return jnp.broadcast_to(torso, (n, 4))
 
 
-def _unit(x: Array) -> Array:
-    return quat_canonical(quat_normalize(x))
-
-
 @jax.jit
 def _sample_bodies(priors: LimbPriors, key: Array, torso: Array) -> BodySample:
     n = torso.shape[0]
@@ -229,7 +227,7 @@ def _sample_bodies(priors: LimbPriors, key: Array, torso: Array) -> BodySample:
         zip(jax.random.split(key, len(EDGES)), EDGES, strict=True)
     ):
         x, comp = sample_conditional(priors.edges[e], key_e, quats[:, parent], PARENT_DIMS)
-        quats = quats.at[:, child].set(_unit(x))
+        quats = quats.at[:, child].set(quat_canonical(quat_normalize(x)))
         component = component.at[:, child].set(comp.astype(jnp.int32))
     return BodySample(quats, component)
 

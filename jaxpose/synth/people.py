@@ -3,7 +3,7 @@
 A scene (issue "Body models, motion capture and the test world", section "The test world"):
 
 1. **Subject.** Sex and anthropometric parameters are drawn from the published distributions
-   (:mod:`jaxpose.body.anthropometry`), the body is built (:mod:`jaxpose.body.shape`) and dressed
+   (:mod:`jaxpose.body.anthropometry`), the body is built (:mod:`jaxpose.body.mesher`) and dressed
    in a shirt and trousers (loose or fitted) and, with some probability, a backpack
    (:mod:`jaxpose.body.clothing`).
 2. **Pose.** Every requested mocap frame's semantic joints pose the dressed body by retargeting
@@ -35,7 +35,7 @@ import numpy as np
 
 from jaxpose._checks import check_choice, check_int
 from jaxpose._io import check_new_folder
-from jaxpose.body import anthropometry, clothing, shape
+from jaxpose.body import anthropometry, clothing, mesher, parts15
 from jaxpose.body.joints import JOINT_INDEX, SEMANTIC_JOINTS
 from jaxpose.body.mocap import Clip, load_clip
 from jaxpose.core.cameras import PerspectiveCamera
@@ -50,7 +50,7 @@ __all__ = [
     "write_people_scene",
 ]
 
-BACKPACK_LABEL = len(shape.PARTS15)
+BACKPACK_LABEL = len(parts15.PARTS15)
 """Part-label value of the backpack (body and clothing carry the label of the part below)."""
 
 _BACKGROUNDS = ("coffee", "chelsea", "rocket", "motorcycle", "astronaut", "camera")
@@ -134,7 +134,7 @@ def parse_frames(text: str, n_frames: int) -> range:
 def _subject(rng: np.random.Generator, seed: int, options: SceneOptions) -> clothing.DressedBody:
     sex = options.sex or str(rng.choice(anthropometry.SEXES))
     parameters = anthropometry.sample_parameters(seed, sex, 1)[0]
-    body = shape.build_body(parameters, sex)
+    body = mesher.build_body(parameters, sex)
     layers = [
         clothing.trousers(body, loose=bool(rng.random() < 0.5)),
         clothing.shirt(body, loose_sleeves=bool(rng.random() < 0.5)),
@@ -187,13 +187,6 @@ def _cameras(points: np.ndarray, rng: np.random.Generator, options: SceneOptions
         K, centre, distance, camera_height, options.views,
         start_azimuth_deg=azimuth, target_height=0.5 * (low + high),
     )  # fmt: skip
-
-
-def _project(camera: PerspectiveCamera, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    K, R, t = (np.asarray(a, np.float64) for a in (camera.K, camera.R, camera.t))
-    cam = points @ R.T + t
-    pixels = cam @ K.T
-    return (pixels[..., :2] / pixels[..., 2:]).astype(np.float32), cam[..., 2].astype(np.float32)
 
 
 def _sensor(rgb, rng, options, defocus, velocity, gain):
@@ -287,7 +280,7 @@ def render_scene(
     labels = np.empty((n_views, n_frames, height, width), np.int32)
     plates = np.empty((n_views, height, width, 3), np.uint8)
     for v, camera in enumerate(cameras):
-        joints_2d[v], joint_depth[v] = _project(camera, joints)
+        joints_2d[v], joint_depth[v] = camera.project(joints), camera.depth(joints)
         defocus = rng.uniform(0.0, options.max_defocus_sigma)
         background = shading.background_photo(background_names[v], options.image_size)
         plates[v] = _sensor(background, rng, options, defocus, np.zeros(2), 1.0)
@@ -319,7 +312,7 @@ def render_scene(
         "frame_time": clip.frame_time * (int(frames[1] - frames[0]) if n_frames > 1 else 1),
         "seed": seed,
         "joint_names": list(SEMANTIC_JOINTS),
-        "part_names": list(shape.PARTS15) + ["backpack"],
+        "part_names": list(parts15.PARTS15) + ["backpack"],
         "subject": {
             "sex": dressed.body.sex,
             "parameters": dict(

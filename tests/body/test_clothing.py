@@ -7,10 +7,10 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from jaxpose.body import anthropometry as anth
-from jaxpose.body import clothing, shape
+from jaxpose.body import clothing, mesher, parts15
 from jaxpose.body.joints import JOINT_INDEX
 
-BODY = shape.build_body(anth.sample_parameters(5, "male", 1)[0], "male")
+BODY = mesher.build_body(anth.sample_parameters(5, "male", 1)[0], "male")
 SHIRT = clothing.shirt(BODY, loose_sleeves=True)
 TROUSERS = clothing.trousers(BODY, loose=True)
 PACK = clothing.backpack(BODY)
@@ -55,15 +55,15 @@ def test_layers_lie_outside_the_skin(layer):
 
 def test_loose_layers_flare_towards_the_cuffs():
     w = np.asarray(SHIRT.skin_weights)
-    fore = np.asarray(SHIRT.thickness)[w[:, shape.PART_INDEX["l_forearm"]] > 0.99]
-    upper = np.asarray(SHIRT.thickness)[w[:, shape.PART_INDEX["l_upper_arm"]] > 0.99]
+    fore = np.asarray(SHIRT.thickness)[w[:, parts15.PART_INDEX["l_forearm"]] > 0.99]
+    upper = np.asarray(SHIRT.thickness)[w[:, parts15.PART_INDEX["l_upper_arm"]] > 0.99]
     assert fore.max() > 0.035 and upper.min() < 0.012 and fore.mean() > upper.mean()
     tight = clothing.trousers(BODY, loose=False)
     assert np.asarray(tight.thickness).max() <= 0.0061 < np.asarray(TROUSERS.thickness).max()
 
 
 def test_layers_correspond_across_bodies():
-    other = shape.build_body(anth.mean_parameters("female"), "female")
+    other = mesher.build_body(anth.mean_parameters("female"), "female")
     layer = clothing.shirt(other, loose_sleeves=True)
     np.testing.assert_array_equal(layer.faces, SHIRT.faces)
     np.testing.assert_array_equal(layer.vertex_index, SHIRT.vertex_index)
@@ -81,7 +81,7 @@ def test_posing_moves_the_pack_rigidly_with_the_torso_and_keeps_layers_outside()
     dressed = clothing.dress(BODY, TROUSERS, SHIRT, PACK)
     targets = np.stack([_pose(s) for s in range(3)])
     verts, layers, _ = clothing.pose_dressed(dressed, targets)
-    torso = np.asarray(BODY.skin_weights)[:, shape.PART_INDEX["torso"]] > 0.999
+    torso = np.asarray(BODY.skin_weights)[:, parts15.PART_INDEX["torso"]] > 0.999
     rest_pack = np.asarray(PACK.vertices, np.float64)
     for f in range(3):
         pack = np.asarray(layers[2][f], np.float64)
