@@ -90,7 +90,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxpose._checks import check_choice, check_int
-from jaxpose._data import data_path
+from jaxpose.data import data_path
 from jaxpose.body.asf_amc import amc_forward_kinematics, asf_joint_tree, read_amc, read_asf
 from jaxpose.body.bvh import BVHData, bvh_forward_kinematics, read_bvh
 from jaxpose.body.joints import SEMANTIC_JOINTS, joint_indices
@@ -355,7 +355,7 @@ class ClipInfo:
 
     @property
     def path(self) -> Path:
-        """The file under :func:`jaxpose._data.data_root` (``FileNotFoundError`` if absent)."""
+        """The file under :func:`jaxpose.data.data_root` (``FileNotFoundError`` if absent)."""
         return data_path(self.relpath)
 
     def load(self) -> Clip:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxpose._data import data_path
+from jaxpose.data import data_path
 from jaxpose.body import asf_amc as aa
 
 ASF = """# a comment line

@@ -284,7 +284,7 @@ def test_bad_input_raises(call, match):
 
 def test_fit_on_a_real_clip():
     """Real CMU walking: the rigid trunk and the missing clavicles leave about 1 cm."""
-    from jaxpose._data import data_path
+    from jaxpose.data import data_path
     from jaxpose.body.mocap import load_clip
 
     joints = load_clip(data_path("cmu_mocap", "bvh_max", "131_01.bvh")).joints()

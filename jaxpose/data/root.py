@@ -3,7 +3,8 @@
 Real third-party data (motion capture, multi-view images) is read from the folder named by the
 ``JAXPOSE_DATA`` environment variable, or by default from ``../shared/data`` next to the
 repository root. Nothing under it is ever copied into the repository; only artefacts derived by
-the project's own scripts (e.g. fitted prior parameters) are shipped.
+the project's own scripts (e.g. fitted prior parameters) are shipped. ``jaxpose data fetch``
+fills it from the files' public sources.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 
 __all__ = ["data_root", "data_path"]
 
-_REPO_ROOT = Path(__file__).resolve().parents[1]
+_REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def data_root() -> Path:
