@@ -12,9 +12,24 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["data_root", "data_path"]
+__all__ = ["data_root", "data_path", "default_data_root"]
 
 _REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _candidates() -> list[Path]:
+    """``$JAXPOSE_DATA`` alone when it is set (an explicit choice is never second-guessed),
+    else ``<repository>/../shared/data`` and ``<working directory>/../shared/data``."""
+    env = os.environ.get("JAXPOSE_DATA")
+    if env:
+        return [Path(env).expanduser()]
+    return [_REPO_ROOT.parent / "shared" / "data", Path.cwd().parent / "shared" / "data"]
+
+
+def default_data_root() -> Path:
+    """Where the data root is expected, whether or not it exists yet: ``$JAXPOSE_DATA`` if set,
+    else ``<repository>/../shared/data`` (``jaxpose data fetch`` fills it by default)."""
+    return _candidates()[0]
 
 
 def data_root() -> Path:
@@ -22,18 +37,16 @@ def data_root() -> Path:
 
     Raises:
         FileNotFoundError: if the folder does not exist; the message says where it looked and
-            how to point jaxpose at the data.
+            how to get the data.
     """
-    env = os.environ.get("JAXPOSE_DATA")
-    candidates = [Path(env).expanduser()] if env else []
-    candidates += [_REPO_ROOT.parent / "shared" / "data", Path.cwd().parent / "shared" / "data"]
+    candidates = _candidates()
     for candidate in candidates:
         if candidate.is_dir():
             return candidate.resolve()
     looked = ", ".join(str(c) for c in candidates)
     raise FileNotFoundError(
-        f"jaxpose data root not found (looked in {looked}); set JAXPOSE_DATA to the folder "
-        "that holds cmu_mocap/ and middlebury_mview/"
+        f"jaxpose data root not found (looked in {looked}); run `jaxpose data fetch` or set "
+        "JAXPOSE_DATA to the folder that holds cmu_mocap/ and middlebury_mview/"
     )
 
 
