@@ -2,7 +2,8 @@
 
 ``jaxpose demo`` runs every system that has landed on its built-in scene and prints one summary
 table. Each system gets its own subcommand when it lands (``pose``, ``track``, ``multiview``,
-``assembly``, ``synth``). Bad input never produces a traceback: ``ValueError``,
+``assembly``, ``synth``); ``jaxpose data status`` / ``jaxpose data fetch`` check and fill the data
+root (:mod:`jaxpose.data`). Bad input never produces a traceback: ``ValueError``,
 ``FileNotFoundError`` and friends become one line on stderr and exit code 2.
 """
 
@@ -15,6 +16,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 from jaxpose import __version__
+from jaxpose.data import DEFAULT_MIRROR, FetchError, load_catalogue
 
 EXIT_BAD_INPUT = 2
 
@@ -91,7 +93,9 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 @contextmanager
-def _progress_bar(desc: str, unit: str, quiet: bool) -> Iterator[Callable[[int, int], None]]:
+def _progress_bar(
+    desc: str, unit: str, quiet: bool, unit_scale: bool = False
+) -> Iterator[Callable[[int, int], None]]:
     """A ``progress(done, total)`` callback drawing a tqdm bar, created on the first call so that
     bad input (rejected before any work) never prints a bar."""
     from tqdm import tqdm
@@ -100,7 +104,9 @@ def _progress_bar(desc: str, unit: str, quiet: bool) -> Iterator[Callable[[int, 
 
     def progress(done: int, total: int) -> None:
         if not bars:
-            bars.append(tqdm(total=total, unit=unit, desc=desc, disable=quiet))
+            bars.append(
+                tqdm(total=total, unit=unit, unit_scale=unit_scale, desc=desc, disable=quiet)
+            )
         bars[0].update(done - bars[0].n)
 
     try:
@@ -216,6 +222,47 @@ def _synth_people(args: argparse.Namespace) -> int:
     return 0
 
 
+def _data_status(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from jaxpose.data import FileState, check_files, data_root, default_data_root
+
+    if args.root is not None:
+        root = Path(args.root)
+    else:
+        try:
+            root = data_root()
+        except FileNotFoundError:
+            root = default_data_root()
+    statuses = check_files(load_catalogue().select(args.only), root)
+    for status in statuses:
+        print(f"{status.state.value:<17}  {status.path}")
+    counts = {state: sum(s.state is state for s in statuses) for state in FileState}
+    complete = counts[FileState.PRESENT] == len(statuses)
+    print(f"{root}: {counts[FileState.PRESENT]} of {len(statuses)} files present, "
+          f"{counts[FileState.MISSING]} missing, {counts[FileState.MISMATCH]} checksum mismatch"
+          + ("" if complete else "; run `jaxpose data fetch`"))  # fmt: skip
+    return 0 if complete else 1
+
+
+def _data_fetch(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from jaxpose.data import default_data_root, fetch_files
+
+    catalogue = load_catalogue()
+    files = catalogue.select(args.only)
+    dest = Path(args.to) if args.to is not None else default_data_root()
+    with _progress_bar("data fetch", "B", args.quiet, unit_scale=True) as progress:
+        summary = fetch_files(files, dest, mirror=args.mirror, progress=progress)
+    print(f"{dest}: fetched {len(summary.fetched)} files ({summary.downloaded_bytes} bytes), "
+          f"{len(summary.skipped)} already present")  # fmt: skip
+    for group in catalogue.groups:
+        if any(f.group == group.name for f in files):
+            print(f"{group.name}: {group.title}; {group.licence}")
+    return 0
+
+
 class _OneLineParser(argparse.ArgumentParser):
     """argparse that reports usage errors as one line on stderr and exit code 2."""
 
@@ -267,6 +314,25 @@ def build_parser() -> argparse.ArgumentParser:
     blk.add_argument("--out", required=True, help="folder to create (video_000/, ..., index.json)")
     blk.add_argument("--quiet", action="store_true", help="no progress bar")
     blk.set_defaults(run=_synth_blocks)
+    data = sub.add_parser("data", help="check or fetch the real data (CMU mocap, Middlebury)")
+    actions = data.add_subparsers(dest="action", metavar="ACTION", required=True)
+    groups = [group.name for group in load_catalogue().groups]
+    status = actions.add_parser(
+        "status", help="each catalogued file: present, missing or checksum mismatch"
+    )
+    status.add_argument("--root", help="data root to check (default: the data root)")
+    status.add_argument("--only", choices=groups, help="check one data group")
+    status.set_defaults(run=_data_status)
+    fetch = actions.add_parser(
+        "fetch", help="download the catalogued files from their sources, pinned by commit"
+    )
+    fetch.add_argument("--to", help="data root to fill (default: $JAXPOSE_DATA or ../shared/data)")
+    fetch.add_argument("--only", choices=groups, help="fetch one data group")
+    fetch.add_argument(
+        "--mirror", default=DEFAULT_MIRROR, help="base URL laid out as {repo}/{commit}/{path}"
+    )
+    fetch.add_argument("--quiet", action="store_true", help="no progress bar")
+    fetch.set_defaults(run=_data_fetch)
     return parser
 
 
@@ -294,6 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         NotADirectoryError,
         IsADirectoryError,
         PermissionError,
+        FetchError,
     ) as err:
         print(f"jaxpose {args.command}: error: {_one_line(err)}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -55,3 +55,9 @@ def test_module_entry_point_runs():
                           capture_output=True, text=True, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == f"jaxpose {__version__}"
+
+
+def test_help_lists_the_data_commands(capsys):
+    assert cli.main(["data", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "status" in out and "fetch" in out
