@@ -15,6 +15,10 @@ in both. Tests of several modules that compile the same programs join one named 
 after the other in one process, where the later ones find the programs compiled: group
 ``assembly_programs`` holds those that score the 240 x 320 test-world videos with 8 rotation
 starts (the score cache, the parser, the demo, the assembly notebook).
+
+Tests that read the real third-party data carry the ``requires_data`` mark. Without a data root
+they are skipped with one reason that says how to get it; with ``JAXPOSE_REQUIRE_DATA=1`` (CI) a
+missing data root fails them instead, so a run can never pass by skipping them.
 """
 
 import atexit
@@ -41,16 +45,47 @@ settings.register_profile(
 settings.load_profile("jaxpose")
 
 
+NO_DATA_REASON = "no data root: run `jaxpose data fetch` or set JAXPOSE_DATA"
+
+
 def pytest_configure(config):
     # pytest-xdist registers the mark too; without it (``-p no:xdist``) the mark does nothing
     config.addinivalue_line("markers", "xdist_group(name): run these tests in one xdist worker")
 
 
+def _missing_data_root() -> str | None:
+    """Why there is no data root (the lookup's message), or ``None`` when there is one."""
+    from jaxpose.data import data_root
+
+    try:
+        data_root()
+    except FileNotFoundError as err:
+        return str(err)
+    return None
+
+
 def pytest_collection_modifyitems(items):
-    """A test with no ``xdist_group`` mark joins its module's group (one work unit per module)."""
+    """A test with no ``xdist_group`` mark joins its module's group (one work unit per module).
+    Without a data root, ``requires_data`` tests get a skip mark (reported at the test), unless
+    ``JAXPOSE_REQUIRE_DATA=1``: then :func:`pytest_runtest_setup` fails them."""
+    missing = None
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+        if item.get_closest_marker("requires_data") is not None:
+            missing = missing or _missing_data_root()
+            if missing and os.environ.get("JAXPOSE_REQUIRE_DATA") != "1":
+                item.add_marker(pytest.mark.skip(reason=NO_DATA_REASON))
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Under ``JAXPOSE_REQUIRE_DATA=1`` a ``requires_data`` test without a data root is an error,
+    raised before its fixtures try to read the data."""
+    if os.environ.get("JAXPOSE_REQUIRE_DATA") == "1" and item.get_closest_marker("requires_data"):
+        missing = _missing_data_root()
+        if missing:
+            pytest.fail(f"JAXPOSE_REQUIRE_DATA=1 but {missing}", pytrace=False)
 
 
 @pytest.fixture

@@ -10,6 +10,12 @@ NOTEBOOKS = sorted((Path(__file__).parents[1] / "notebooks").glob("*.ipynb"))
 # The assembly notebook runs in the xdist group of the parser's tests, after them: its kernel
 # loads their registration programs from the run's compilation cache (tests/conftest.py).
 PROGRAM_GROUPS = {"assembly.ipynb": "assembly_programs"}
+DATA_NOTEBOOKS = {"body_and_world.ipynb"}  # reads the real mocap clips
+
+
+def _marks(name: str) -> list:
+    marks = [pytest.mark.xdist_group(PROGRAM_GROUPS.get(name, __name__))]
+    return marks + [pytest.mark.requires_data] if name in DATA_NOTEBOOKS else marks
 
 
 def test_there_are_notebooks():
@@ -18,8 +24,7 @@ def test_there_are_notebooks():
 
 @pytest.mark.parametrize(
     "path",
-    [pytest.param(p, id=p.name, marks=pytest.mark.xdist_group(PROGRAM_GROUPS.get(p.name, __name__)))
-     for p in NOTEBOOKS],  # fmt: skip
+    [pytest.param(p, id=p.name, marks=_marks(p.name)) for p in NOTEBOOKS],
 )
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("JAXPOSE_QUICK", "1")  # the kernel inherits it: the quick configuration

@@ -90,10 +90,10 @@ from pathlib import Path
 import numpy as np
 
 from jaxpose._checks import check_choice, check_int
-from jaxpose.data import data_path
 from jaxpose.body.asf_amc import amc_forward_kinematics, asf_joint_tree, read_amc, read_asf
 from jaxpose.body.bvh import BVHData, bvh_forward_kinematics, read_bvh
 from jaxpose.body.joints import SEMANTIC_JOINTS, joint_indices
+from jaxpose.data import data_path
 
 __all__ = [
     "CMU_METRES",

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxpose.data import data_path
 from jaxpose.body import asf_amc as aa
+from jaxpose.data import data_path
 
 ASF = """# a comment line
 :version 1.10
@@ -106,6 +106,7 @@ def test_general_frame_against_scipy(tiny):
     np.testing.assert_allclose(frames.rotations[1, 2], lower.as_matrix(), atol=1e-5)
 
 
+@pytest.mark.requires_data
 def test_cmu_files():
     skeleton = aa.read_asf(data_path("cmu_mocap", "asf_amc", "01.asf"))
     assert len(skeleton.bones) == 30

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxpose.data import data_path
 from jaxpose.body import bvh
+from jaxpose.data import data_path
 
 # A 3-channel root, a 6-channel non-root joint with interleaved position channels, a joint with
 # two rotation channels, an End Site, braces on the name line, tabs and CRLF line ends.
@@ -86,6 +86,7 @@ def test_rotation_channel_order(tmp_path, order):
     np.testing.assert_allclose(got.positions[0, 1], rot.apply([0, 1, 2]), atol=1e-5)
 
 
+@pytest.mark.requires_data
 def test_real_headers():
     mb2 = bvh.read_bvh(data_path("cmu_mocap", "bvh_mb2", "01_01.bvh"))
     assert len(mb2.joint_names) == 31 + 7 and mb2.motion.shape == (2752, 96)

@@ -282,10 +282,11 @@ def test_bad_input_raises(call, match):
         call(EllipticBody())
 
 
+@pytest.mark.requires_data
 def test_fit_on_a_real_clip():
     """Real CMU walking: the rigid trunk and the missing clavicles leave about 1 cm."""
-    from jaxpose.data import data_path
     from jaxpose.body.mocap import load_clip
+    from jaxpose.data import data_path
 
     joints = load_clip(data_path("cmu_mocap", "bvh_max", "131_01.bvh")).joints()
     joints = joints[::80][:FRAMES].astype(np.float32)

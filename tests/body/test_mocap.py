@@ -9,6 +9,8 @@ import pytest
 from jaxpose.body import mocap
 from jaxpose.body.joints import JOINT_INDEX, SEMANTIC_JOINTS
 
+pytestmark = pytest.mark.requires_data
+
 # Frames per trial as stored in each file (data README section 1.1); mb2 loses frame 0.
 README_FRAMES = {
     "01_01": 2752, "11_01": 597, "131_01": 994, "131_03": 1102, "10_01": 802, "10_04": 550,
