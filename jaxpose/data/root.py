@@ -23,7 +23,9 @@ def _candidates() -> list[Path]:
     env = os.environ.get("JAXPOSE_DATA")
     if env:
         return [Path(env).expanduser()]
-    return [_REPO_ROOT.parent / "shared" / "data", Path.cwd().parent / "shared" / "data"]
+    beside_repository = _REPO_ROOT.parent / "shared" / "data"
+    beside_cwd = Path.cwd().parent / "shared" / "data"
+    return [beside_repository] + ([beside_cwd] if beside_cwd != beside_repository else [])
 
 
 def default_data_root() -> Path:

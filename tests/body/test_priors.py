@@ -88,6 +88,7 @@ def test_shipped_file_is_valid(shipped, shipped_file):
     assert shipped_file["table_k"][np.argmax(table_tree)] == k
 
 
+@pytest.mark.requires_data
 def test_heldout_frames_prefer_the_tree_model(shipped, shipped_file, test_split):
     quats, _, names = test_split
     assert tuple(names) == tuple(shipped_file["test_clips"])
@@ -100,6 +101,7 @@ def test_heldout_frames_prefer_the_tree_model(shipped, shipped_file, test_split)
     np.testing.assert_allclose(independent, shipped_file["heldout_independent"], rtol=1e-4)
 
 
+@pytest.mark.requires_data
 def test_edge_conditionals_match_a_float64_reference(shipped, test_split):
     quats = test_split[0][::97]
     got = np.asarray(shipped.edge_log_prob(quats))
@@ -175,6 +177,7 @@ def test_ancestral_samples_give_plausible_bodies(shipped):
     )
 
 
+@pytest.mark.requires_data
 def test_samples_for_standing_torsos_from_the_test_split(shipped, test_split):
     quats, joints_true, _ = test_split
     lean = np.degrees(2 * np.arccos(np.clip(quats[:, 0, 0], -1, 1)))
@@ -229,6 +232,7 @@ def test_component_ellipsoids_match_numpy(shipped):
             np.testing.assert_allclose(ell.cov[k], np.cov(wrist[sel].T), atol=1e-5)
 
 
+@pytest.mark.requires_data
 def test_fit_command_reproduces_the_shipped_priors_on_a_subsample(tmp_path, shipped_file, capsys):
     k = int(shipped_file["k"])
     out = tmp_path / "priors.npz"

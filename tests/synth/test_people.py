@@ -10,6 +10,7 @@ from jaxpose.synth import people, scene_io
 
 SMALL = people.SceneOptions(views=4, image_size=(120, 160))
 INTERIOR = ("pelvis", "spine", "neck", "l_elbow", "r_elbow", "l_knee", "r_knee", "l_hip", "r_hip")
+pytestmark = pytest.mark.requires_data  # every scene poses a real clip (10_04)
 
 
 @pytest.fixture(scope="module")
