@@ -10,19 +10,13 @@ import sys
 from pathlib import Path
 
 import benchmarks
-from jaxpose._io import atomic_write
+from jaxpose._atomic import write_json_atomic
 
 
 def available_suites() -> list[str]:
     """Names of the suites (public modules or packages directly under ``benchmarks/``)."""
     return sorted(m.name for m in pkgutil.iter_modules(benchmarks.__path__)
                   if not m.name.startswith("_"))
-
-
-def write_json_atomic(path: Path, payload: dict) -> None:
-    """Write ``payload`` to ``path`` as indented JSON via :func:`jaxpose._io.atomic_write`."""
-    text = json.dumps(payload, indent=2, sort_keys=True) + "\n"
-    atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {"suite": args.suite, "quick": bool(args.quick), **result}
     text = json.dumps(result, indent=2, sort_keys=True)
     if args.json:
-        write_json_atomic(args.json, result)
+        write_json_atomic(args.json, result, sort_keys=True)
         print(f"wrote {args.json}")
     print(text)
     return 0

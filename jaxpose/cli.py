@@ -43,8 +43,8 @@ def _assembly_scene() -> str:
     import jax
 
     from jaxpose.eval.assembly_metrics import annotated_states, video_metrics
+    from jaxpose.io.block_video import read_block_video
     from jaxpose.methods import assembly_parser as parser
-    from jaxpose.synth.block_video_io import read_block_video
 
     with tempfile.TemporaryDirectory(prefix="jaxpose-demo-") as scratch:
         train, test = _assembly_demo_folders(Path(scratch))
@@ -121,26 +121,6 @@ def _synth_blocks(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_json(path: str, payload: dict) -> None:
-    """Write ``payload`` as JSON atomically (temporary sibling, then rename)."""
-    import json
-    import os
-    import tempfile
-    from pathlib import Path
-
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(payload, f, indent=1, allow_nan=False)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def _assembly_demo_folders(root) -> tuple[list, object]:
     """Two training videos and one test video from the test world (short holds)."""
     from jaxpose.synth import blocks
@@ -185,7 +165,9 @@ def _assembly(args: argparse.Namespace) -> int:
           f"{summary['n_states']} states, visited {summary['visited_fraction']:.1%}")  # fmt: skip
     print(format_table(("from", "to", "edges", "blocks joined"), rows))
     if args.json is not None:
-        _write_json(args.json, summary)
+        from jaxpose._atomic import write_json_atomic
+
+        write_json_atomic(args.json, summary, indent=1, allow_nan=False)
     return 0
 
 

@@ -53,11 +53,12 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 from skimage.segmentation import find_boundaries
 
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM
 from jaxpose.assembly.state import edges_with_poses
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods import assembly_parser as parser
 from jaxpose.synth import blocks
-from jaxpose.synth.block_video_io import read_block_video
+from jaxpose.io.block_video import read_block_video
 from jaxpose.vision.pixel_classifier import BLOCKS, HANDS, classify_pixels
 from jaxpose.vision.plane import (
     fit_table_plane,
@@ -220,7 +221,7 @@ fig.tight_layout()
 on_table = truth_labels == blocks.TABLE
 print(
     f"plane: normal {np.round(fit.plane.normal, 4)}, camera {float(fit.plane.offset):.1f} mm "
-    f"above it (rig: {blocks.CAMERA_HEIGHT_MM:.0f} mm), inlier RMS {fit.rms_mm:.2f} mm, "
+    f"above it (rig: {CAMERA_HEIGHT_MM:.0f} mm), inlier RMS {fit.rms_mm:.2f} mm, "
     f"{fit.inliers.mean():.0%} of the pixels inliers"
 )
 print(

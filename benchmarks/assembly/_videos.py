@@ -16,7 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from jaxpose.synth import blocks
-from jaxpose.synth.block_video_io import read_block_video
+from jaxpose.io.block_video import read_block_video
 
 
 def cache_root() -> Path:
@@ -51,5 +51,5 @@ def video_set(kind: str, n_videos: int, seed: int, *, quick: bool = False) -> li
 
 
 def open_set(folders: list[Path]):
-    """The :class:`~jaxpose.synth.block_video_io.BlockVideoFolder` of each folder."""
+    """The :class:`~jaxpose.io.block_video.BlockVideoFolder` of each folder."""
     return [read_block_video(p) for p in folders]

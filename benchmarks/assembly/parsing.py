@@ -384,7 +384,7 @@ if __name__ == "__main__":
     import json
     from pathlib import Path
 
-    from benchmarks.__main__ import write_json_atomic
+    from jaxpose._atomic import write_json_atomic
 
     cli = argparse.ArgumentParser(description="Tables 1-2 and Fig. 8 of paper 003 alone.")
     cli.add_argument("--quick", action="store_true")
@@ -414,4 +414,4 @@ if __name__ == "__main__":
               parallax=options.parallax)  # fmt: skip
     print(json.dumps(out, indent=2))
     if options.json:
-        write_json_atomic(Path(options.json), out)
+        write_json_atomic(Path(options.json), out, sort_keys=True)

@@ -44,7 +44,7 @@ from jaxpose.assembly.registration import (
     template_size_px,
 )
 from jaxpose.assembly.state import BlockPlacement
-from jaxpose.render import boxes_from_layout
+from jaxpose.assembly.boxes import boxes_from_layout
 from jaxpose.synth.top_faces import draw_top_faces
 
 SHAPE = (240, 320)

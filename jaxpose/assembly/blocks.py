@@ -43,13 +43,14 @@ from typing import Any
 
 import numpy as np
 
+from jaxpose.assembly.rig import COLOURS
+
 __all__ = [
     "STUD_PITCH_MM",
     "BRICK_HEIGHT_MM",
     "FOOTPRINT_CLEARANCE_MM",
     "STUD_DIAMETER_MM",
     "STUD_HEIGHT_MM",
-    "COLOURS",
     "BlockType",
     "LIBRARY",
     "check_library",
@@ -63,14 +64,6 @@ BRICK_HEIGHT_MM = 19.2  #: brick height without studs (one stacking level)
 FOOTPRINT_CLEARANCE_MM = 0.2  #: a side is ``studs * STUD_PITCH_MM`` minus this
 STUD_DIAMETER_MM = 9.6  #: 2 x the LEGO stud diameter (4.8 mm)
 STUD_HEIGHT_MM = 3.4  #: 2 x the LEGO stud height (1.7 mm)
-
-#: The maximally saturated block colours of paper 003 sec. 5.3.1 (RGB in [0, 1]).
-COLOURS: dict[str, tuple[float, float, float]] = {
-    "red": (1.0, 0.0, 0.0),
-    "green": (0.0, 1.0, 0.0),
-    "blue": (0.0, 0.0, 1.0),
-    "yellow": (1.0, 0.75, 0.0),
-}
 
 _FORMAT = "jaxpose.block_library"
 _VERSION = 1

@@ -13,7 +13,7 @@ stud off, ``benchmarks/assembly/parsing.py``'s Table 1 diagnosis).
 **Exact layered motion.** Split the template into height layers ``l`` (the faces at height
 ``h_l``; soft renders ``V_l``, premultiplied colour or height, and ``A_l``, alpha, on the
 template grid, all with the template origin ``o`` of the canonical template: the footprint
-centroid, :func:`jaxpose.render.footprint_centroid_px`). Let ``tau`` be where the template
+centroid, :func:`jaxpose.assembly.boxes.footprint_centroid_px`). Let ``tau`` be where the template
 origin lands at the reference height ``h_ref`` (the visible-area mean height of the faces, so
 that ``tau`` stays where the canonical template's registration puts it). With the sub-part
 frame's origin at table position ``P`` and the template offset of a face point
@@ -51,13 +51,10 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxpose._checks import check_array, check_choice, check_int
+from jaxpose.assembly.boxes import BlockBoxes, footprint_centroid_px
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
 from jaxpose.kernels.bilinear import bilinear_sample
-from jaxpose.render.templates import (
-    CAMERA_HEIGHT_MM,
-    BlockBoxes,
-    footprint_centroid_px,
-    render_template,
-)
+from jaxpose.render.templates import render_template
 
 __all__ = [
     "ParallaxLayers",
@@ -77,7 +74,7 @@ class ParallaxLayers(NamedTuple):
             (``C`` channels) and alpha on the template grid; padding layers are zero.
         factors: ``(T, L)`` shift factors ``k_l`` (module docstring), 0 for padding layers.
         origin: ``(T, 2)`` template origin ``o`` in px from the projection of the sub-part
-            frame's origin (:func:`jaxpose.render.footprint_centroid_px`).
+            frame's origin (:func:`jaxpose.assembly.boxes.footprint_centroid_px`).
     """
 
     layers: Float[Array, "T L S S C1"]
@@ -124,7 +121,7 @@ def render_layers(
     """The height layers of ``parts``' canonical templates on ``size x size`` grids.
 
     Args:
-        parts: the sub-parts (:func:`jaxpose.render.boxes_from_layout`).
+        parts: the sub-parts (:func:`jaxpose.assembly.boxes.boxes_from_layout`).
         size: the grid side (the canonical template's, :func:`render_template` centred).
         modality: ``"rgb"`` (``C = 3``) or ``"depth"`` (``C = 1``, height in mm).
         num_layers: ``L``, at least the most layers of any part (default: exactly that).
@@ -151,7 +148,9 @@ def render_layers(
         top = np.asarray(boxes.top_mm)
         for h in levels:
             level = boxes._replace(present=np.asarray(boxes.present) & (top == h))
-            t = render_template(level, (size, size), pose, centred=False)
+            t = render_template(
+                level, (size, size), pose, focal_px=FOCAL_PX, camera_height_mm=camera_height_mm
+            )
             value = t.rgb if modality == "rgb" else t.depth[..., None]
             stack.append(jnp.concatenate([value, t.alpha[..., None]], -1))
             alpha = np.asarray(t.alpha, np.float64)

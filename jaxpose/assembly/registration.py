@@ -102,6 +102,7 @@ from jaxtyping import Array, Float, Int
 from jaxpose._checks import check_array, check_choice, check_int, host_values, is_concrete
 from jaxpose._programs import drop_programs_near_map_limit
 from jaxpose._threads import available_cores, map_calls
+from jaxpose.assembly.boxes import BlockBoxes, footprint_centroid_px
 from jaxpose.assembly.parallax import (
     ParallaxLayers,
     check_layers,
@@ -111,15 +112,10 @@ from jaxpose.assembly.parallax import (
     render_layers,
 )
 from jaxpose.assembly.placement import best_placement
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
 from jaxpose.core.lsq import EarlyExit, multistart_least_squares
 from jaxpose.kernels.bilinear import bilinear_sample
-from jaxpose.render.templates import (
-    CAMERA_HEIGHT_MM,
-    FOCAL_PX,
-    BlockBoxes,
-    footprint_centroid_px,
-    render_template,
-)
+from jaxpose.render.templates import render_template
 
 __all__ = [
     "SIGMA2",
@@ -256,7 +252,13 @@ def render_parts(parts: Sequence[BlockBoxes], size: int, modality: str) -> Float
         raise ValueError("parts: expected at least one BlockBoxes")
     out = []
     for boxes in parts:
-        t = render_template(boxes, (size, size))
+        t = render_template(
+            boxes,
+            (size, size),
+            focal_px=FOCAL_PX,
+            camera_height_mm=CAMERA_HEIGHT_MM,
+            origin_px=footprint_centroid_px(boxes),
+        )
         out.append(t.rgb if modality == "rgb" else t.depth[..., None])
     return jnp.stack(out)
 

@@ -49,7 +49,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from jaxpose._checks import check_array, check_int, check_key, check_positive
-from jaxpose._io import atomic_savez
+from jaxpose._atomic import atomic_savez
 from jaxpose.body import mocap
 from jaxpose.body.joints import JOINT_INDEX
 from jaxpose.body.parts10 import (

@@ -331,7 +331,7 @@ def annotated_states(folder, frames: Sequence[int]) -> list[AssemblyState]:
     """The annotated state at each of ``frames`` of a video folder, the truth scored above.
 
     Args:
-        folder: a ``jaxpose.synth.block_video_io.BlockVideoFolder`` with ground truth
+        folder: a ``jaxpose.io.block_video.BlockVideoFolder`` with ground truth
             (``ground_truth.json``: ``frame_states`` indexes its ``states`` per frame).
         frames: frame numbers, e.g. ``folder.keyframes`` or a parse's ``frames``.
 

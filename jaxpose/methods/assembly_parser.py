@@ -3,7 +3,7 @@
 The pieces live in the lower layers; this module trains them together and runs them in order.
 
 **Model** (:class:`AssemblyModel`, trained by :meth:`AssemblyModel.train` from annotated
-video folders, ``jaxpose.synth.block_video_io``): the state space (every state of the training
+video folders, ``jaxpose.io.block_video``): the state space (every state of the training
 sequences plus the empty state at index 0, sec. 4.2.1), the transition model (empirical counts
 with the empty-state smoothing of sec. 5.3.2), the blocks/hands pixel classifier of sec. 5.2.2
 (minibatch k-means with M = 32 components on the proxy set: the foreground pixels of the
@@ -49,6 +49,7 @@ import cv2
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from jaxpose._atomic import check_new_folder, staged_folder
 from jaxpose._checks import (
     check_array,
     check_choice,
@@ -57,13 +58,14 @@ from jaxpose._checks import (
     check_nonnegative,
     check_probability,
 )
-from jaxpose._io import check_new_folder, staged_folder
+from jaxpose.assembly.boxes import BlockBoxes, boxes_from_layout, footprint_centroid_px
 from jaxpose.assembly.registration import NUM_ROTATIONS, score_hypotheses
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
 from jaxpose.assembly.state import AssemblyState, edges_with_poses, layout
 from jaxpose.assembly.state_space import StateSpace, TransitionModel, transition_model
 from jaxpose.core.hmm import SMOOTHINGS, max_sum
-from jaxpose.render.templates import BlockBoxes, boxes_from_layout, render_template
-from jaxpose.synth.block_video_io import BlockVideoFolder, read_block_video
+from jaxpose.io.block_video import BlockVideoFolder, read_block_video
+from jaxpose.render.templates import render_template
 from jaxpose.vision.pixel_classifier import (
     BLOCKS,
     DEFAULT_MIN_SATURATION,
@@ -743,7 +745,15 @@ def overlay(
     for part, pose in zip(parts, poses, strict=True):
         if not np.all(np.isfinite(pose)):
             continue
-        t = render_template(boxes_from_layout(part, state.library), frame.shape[:2], pose)
+        boxes = boxes_from_layout(part, state.library)
+        t = render_template(
+            boxes,
+            frame.shape[:2],
+            pose,
+            focal_px=FOCAL_PX,
+            camera_height_mm=CAMERA_HEIGHT_MM,
+            origin_px=footprint_centroid_px(boxes),
+        )
         a = opacity * np.asarray(t.alpha)[..., None]
         out = out * (1 - a) + opacity * np.asarray(t.rgb)
     return np.clip(np.rint(out * 255), 0, 255).astype(np.uint8)
@@ -807,7 +817,7 @@ def parse_video_folder(
     """Parse one video folder and return a JSON-ready summary (``jaxpose assembly``).
 
     Args:
-        video_dir: the video folder (``jaxpose.synth.block_video_io`` format).
+        video_dir: the video folder (``jaxpose.io.block_video`` format).
         model: a trained :class:`AssemblyModel`, or training video folders to train one on.
         modality, prune, frames: as :func:`parse_video`.
         out_dir: if given, a new (or empty) folder receiving ``overlay_%06d.png`` per parsed

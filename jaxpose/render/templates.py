@@ -2,17 +2,18 @@
 
 Paper 003 scores a state hypothesis by rendering a template ``T`` of each sub-part in a
 canonical pose ``p_c`` and registering it to the image with a planar rigid motion in pixel
-coordinates (eq. 7). The camera looks straight down from ``camera_height_mm`` above the table
-(606 mm, ``shared/data/assembly_rig.md``), so only the top faces of the bricks are visible and a
-sub-part lying flat on the table renders as a set of rectangles, one per visible top face.
+coordinates (eq. 7). The camera looks straight down from ``camera_height_mm`` above the table,
+so only the top faces of the bricks are visible and a sub-part lying flat on the table renders
+as a set of rectangles, one per visible top face. This module takes those faces as arrays (a
+``boxes`` NamedTuple with the fields of :class:`jaxpose.assembly.boxes.BlockBoxes`) and the
+camera as numbers: it knows nothing of blocks, states or the rig (DESIGN.md, "Layers").
 
-**Projection.** A sub-part frame (``jaxpose.assembly.state.layout``: x, y on the table, z up,
-mm) sits with its origin on the optical axis. A point ``(x, y)`` of a top face at height ``h``
-(mm above the table) projects to the template-pixel offset ``(u, v) = s (x, -y)`` with
-``s = focal_px / (camera_height_mm - h)`` px/mm: ``u`` to the right (image columns), ``v`` down
-(image rows); the camera is turned 180 degrees about x, which mirrors y. A brick turned by
-``k`` quarter turns counter-clockwise on the table therefore appears turned clockwise in the
-image. Studs, side faces and lens distortion are left out.
+**Projection.** A point ``(x, y)`` (mm, sub-part frame, origin on the optical axis) of a top
+face at height ``h`` (mm above the table) projects to the template-pixel offset
+``(u, v) = s (x, -y)`` with ``s = focal_px / (camera_height_mm - h)`` px/mm: ``u`` to the right
+(image columns), ``v`` down (image rows); the camera is turned 180 degrees about x, which
+mirrors y. A brick turned by ``k`` quarter turns counter-clockwise on the table therefore
+appears turned clockwise in the image. Studs, side faces and lens distortion are left out.
 
 **Soft rasterisation.** A top face covers a pixel with the smooth coverage
 ``a = sigmoid((hx - |qx|) / e) * sigmoid((hy - |qy|) / e)``, where ``q`` is the pixel's
@@ -28,109 +29,29 @@ over a zero background (the pre-processed image of sec. 5.2 has background set t
 RGB template carries the block colour ``v_b`` (sec. 5.3.1), the depth template the face's
 height above the table in mm. Everything is pure JAX and differentiable in the pose.
 
-Public API: ``FOCAL_PX``, ``CAMERA_HEIGHT_MM``, ``BlockBoxes``, ``boxes_from_layout``,
-``Template``, ``footprint_centroid_px``, ``render_template``.
+Public API: ``Template``, ``render_template``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, Float
 
 from jaxpose._checks import check_array, check_int, check_positive, host_values
-from jaxpose.assembly.blocks import LIBRARY, BlockType, check_library
-from jaxpose.assembly.state import BlockPlacement
 
-__all__ = [
-    "FOCAL_PX",
-    "CAMERA_HEIGHT_MM",
-    "BlockBoxes",
-    "boxes_from_layout",
-    "Template",
-    "footprint_centroid_px",
-    "render_template",
-]
+__all__ = ["Template", "render_template"]
 
-FOCAL_PX = 268.9122  #: overhead camera focal length fx, px (assembly_rig.md)
-CAMERA_HEIGHT_MM = 606.0  #: overhead camera height above the table, mm (assembly_rig.md)
-
-
-class BlockBoxes(NamedTuple):
-    """The top faces of a sub-part's bricks, padded to a fixed count ``B`` (sub-part frame, mm).
-
-    Attributes:
-        centre_mm: ``(B, 2)`` face centres ``(x, y)`` in mm.
-        half_size_mm: ``(B, 2)`` half length and half width of each face in the block frame, mm.
-        angle: ``(B,)`` counter-clockwise turn of each block about z, radians.
-        top_mm: ``(B,)`` height of each top face above the table, mm.
-        colour: ``(B, 3)`` RGB in [0, 1].
-        present: ``(B,)`` False for padding rows, which are never drawn.
-    """
-
-    centre_mm: Float[Array, "B 2"]
-    half_size_mm: Float[Array, "B 2"]
-    angle: Float[Array, " B"]
-    top_mm: Float[Array, " B"]
-    colour: Float[Array, "B 3"]
-    present: Bool[Array, " B"]
-
-
-def boxes_from_layout(
-    placements: Mapping[int, BlockPlacement],
-    library: tuple[BlockType, ...] = LIBRARY,
-    *,
-    max_blocks: int | None = None,
-) -> BlockBoxes:
-    """The top faces of one sub-part from its layout (one dict of ``layout(state)``).
-
-    Args:
-        placements: block id -> :class:`BlockPlacement` in the sub-part frame (mm).
-        library: the block library the ids index.
-        max_blocks: pad to this many rows (default: the number of blocks), so that sub-parts
-            of different sizes batch with one static shape.
-
-    Returns:
-        A :class:`BlockBoxes` of numpy float32 arrays (bool ``present``), rows in id order.
-
-    Raises:
-        ValueError: naming the argument, for an empty or non-mapping ``placements``, an id not
-            in ``library``, a non-``BlockPlacement`` value or ``max_blocks`` below the count.
-    """
-    library = check_library(library)
-    if not isinstance(placements, Mapping) or not placements:
-        raise ValueError("placements: expected a non-empty mapping block id -> BlockPlacement")
-    count = len(placements)
-    rows = count if max_blocks is None else check_int("max_blocks", max_blocks, minimum=count)
-    out = {
-        "centre_mm": np.zeros((rows, 2), np.float32),
-        "half_size_mm": np.ones((rows, 2), np.float32),
-        "angle": np.zeros(rows, np.float32),
-        "top_mm": np.zeros(rows, np.float32),
-        "colour": np.zeros((rows, 3), np.float32),
-        "present": np.zeros(rows, bool),
-    }
-    for row, (block, place) in enumerate(sorted(placements.items())):
-        if not isinstance(block, int | np.integer) or not 0 <= block < len(library):
-            raise ValueError(
-                f"placements: block id {block!r} is not in the library (0..{len(library) - 1})"
-            )
-        if not isinstance(place, BlockPlacement):
-            raise ValueError(
-                f"placements[{block}]: expected a BlockPlacement, got {type(place).__name__}"
-            )
-        length, width, height = library[block].size_mm
-        out["centre_mm"][row] = (place.x_mm, place.y_mm)
-        out["half_size_mm"][row] = (length / 2, width / 2)
-        out["angle"][row] = place.quarter_turns * np.pi / 2
-        out["top_mm"][row] = place.z_mm + height
-        out["colour"][row] = library[block].colour
-        out["present"][row] = True
-    return BlockBoxes(**out)
+_BOX_FIELDS = {
+    "centre_mm": ("B", 2),
+    "half_size_mm": ("B", 2),
+    "angle": ("B",),
+    "top_mm": ("B",),
+    "colour": ("B", 3),
+}
 
 
 class Template(NamedTuple):
@@ -147,54 +68,34 @@ class Template(NamedTuple):
     alpha: Float[Array, "H W"]
 
 
-def _check_boxes(boxes: Any) -> BlockBoxes:
-    if not isinstance(boxes, BlockBoxes):
-        raise ValueError(f"boxes: expected a BlockBoxes, got {type(boxes).__name__}")
+def _check_boxes(boxes: Any) -> Any:
+    """``boxes`` (a NamedTuple with the fields of ``BlockBoxes``) with its arrays checked."""
+    if not hasattr(boxes, "_replace") or not all(
+        hasattr(boxes, k) for k in (*_BOX_FIELDS, "present")
+    ):
+        raise ValueError(
+            f"boxes: expected a BlockBoxes-like NamedTuple with fields "
+            f"{(*_BOX_FIELDS, 'present')}, got {type(boxes).__name__}"
+        )
     dims: dict[str, int] = {}
-    fields = {
-        "centre_mm": ("B", 2),
-        "half_size_mm": ("B", 2),
-        "angle": ("B",),
-        "top_mm": ("B",),
-        "colour": ("B", 3),
-    }
     checked = {
-        k: check_array(f"boxes.{k}", getattr(boxes, k), s, dims=dims) for k, s in fields.items()
+        k: check_array(f"boxes.{k}", getattr(boxes, k), s, dims=dims)
+        for k, s in _BOX_FIELDS.items()
     }
     present = check_array("boxes.present", boxes.present, ("B",), dims=dims, dtype="bool")
     half = host_values(checked["half_size_mm"])
     if half is not None and np.any(half <= 0):
         raise ValueError("boxes.half_size_mm: expected positive half sizes")
-    return BlockBoxes(**checked, present=present)
+    return boxes._replace(**checked, present=present)
 
 
-def _scale(boxes: BlockBoxes, focal_px, camera_height_mm) -> Float[Array, " B"]:
+def _scale(boxes: Any, focal_px, camera_height_mm) -> Float[Array, " B"]:
     """Pixels per mm on each top face's plane."""
     return focal_px / (camera_height_mm - boxes.top_mm)
 
 
-def footprint_centroid_px(
-    boxes: BlockBoxes,
-    *,
-    focal_px: float = FOCAL_PX,
-    camera_height_mm: float = CAMERA_HEIGHT_MM,
-) -> Float[Array, 2]:
-    """Area-weighted centre ``(u, v)`` of the projected top faces, template px from the origin.
-
-    Faces hidden under others count too (a cheap, pose-independent reference point: the
-    registration of :mod:`jaxpose.assembly.registration` centres its templates on it).
-    """
-    boxes = _check_boxes(boxes)
-    check_positive("focal_px", focal_px)
-    check_positive("camera_height_mm", camera_height_mm)
-    s = _scale(boxes, focal_px, camera_height_mm)
-    area = jnp.where(boxes.present, 4 * boxes.half_size_mm.prod(-1) * s**2, 0.0)
-    uv = boxes.centre_mm * jnp.array([1.0, -1.0]) * s[:, None]
-    return (area[:, None] * uv).sum(0) / area.sum()
-
-
 @jax.jit
-def _render(boxes: BlockBoxes, pixels, pose, focal_px, camera_height_mm, softness_px, origin):
+def _render(boxes, pixels, pose, focal_px, camera_height_mm, softness_px, origin):
     """Soft render at image ``pixels (..., 2)`` (x, y); see the module docstring."""
     cos, sin = jnp.cos(pose[0]), jnp.sin(pose[0])
     d = pixels - pose[1:]
@@ -224,27 +125,30 @@ def _render(boxes: BlockBoxes, pixels, pose, focal_px, camera_height_mm, softnes
 
 
 def render_template(
-    boxes: BlockBoxes,
+    boxes: Any,
     shape: tuple[int, int],
     pose: Any = None,
     *,
-    centred: bool = True,
-    focal_px: float = FOCAL_PX,
-    camera_height_mm: float = CAMERA_HEIGHT_MM,
+    focal_px: float,
+    camera_height_mm: float,
+    origin_px: Any = None,
     softness_px: float = 0.5,
 ) -> Template:
     """Soft-render a sub-part's RGB, depth and alpha templates (paper 003 sec. 4.1.1).
 
     Args:
-        boxes: the sub-part's top faces (:func:`boxes_from_layout`).
+        boxes: the sub-part's top faces, a NamedTuple with the array fields of
+            :class:`jaxpose.assembly.boxes.BlockBoxes` (sub-part frame, mm).
         shape: ``(H, W)`` of the pixel grid (pixel centres at integer coordinates).
         pose: ``(3,)`` planar rigid motion ``(theta [rad], tx [px], ty [px])`` of paper 003
             eq. 7: template offset ``u`` lands at image pixel ``R(theta) u + tau`` (``theta``
             turns from the +x column axis towards the +y row axis). Default: the canonical
             pose, ``theta = 0`` and the template origin at the grid centre.
-        centred: template origin at :func:`footprint_centroid_px` (True) or at the projection
-            of the sub-part frame's origin (False).
-        focal_px: camera focal length, px; camera_height_mm: camera above the table, mm.
+        focal_px: camera focal length, px; camera_height_mm: camera above the table, mm (the
+            rig's are in :mod:`jaxpose.assembly.rig`).
+        origin_px: ``(2,)`` template origin, px from the projection of the sub-part frame's
+            origin (registration passes :func:`jaxpose.assembly.boxes.footprint_centroid_px`);
+            default ``(0, 0)``.
         softness_px: width of the sigmoid edge, px.
 
     Returns:
@@ -252,8 +156,8 @@ def render_template(
 
     Raises:
         ValueError: naming the argument, for bad boxes, a shape not two positive integers, a
-            pose not of shape (3,) or not finite, non-positive scalars, or a face at or above
-            the camera.
+            pose not of shape (3,) or not finite, an origin not of shape (2,), non-positive
+            scalars, or a face at or above the camera.
     """
     boxes = _check_boxes(boxes)
     if not isinstance(shape, tuple | list) or len(shape) != 2:
@@ -271,11 +175,7 @@ def render_template(
     if pose is None:
         pose = jnp.array([0.0, (width - 1) / 2, (height - 1) / 2])
     pose = check_array("pose", pose, (3,))
-    origin = (
-        footprint_centroid_px(boxes, focal_px=focal_px, camera_height_mm=camera_height_mm)
-        if centred
-        else jnp.zeros(2)
-    )
+    origin = jnp.zeros(2) if origin_px is None else check_array("origin_px", origin_px, (2,))
     rows, cols = jnp.mgrid[0:height, 0:width]
     pixels = jnp.stack([cols, rows], -1).astype(pose.dtype)
     return _render(

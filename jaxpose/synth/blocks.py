@@ -49,14 +49,15 @@ from typing import Any, NamedTuple
 import numpy as np
 import trimesh
 
+from jaxpose._atomic import check_new_folder, staged_folder
 from jaxpose._checks import check_choice, check_int, check_rng
-from jaxpose._io import check_new_folder, staged_folder
 from jaxpose.assembly.blocks import (
     BRICK_HEIGHT_MM,
     STUD_DIAMETER_MM,
     STUD_HEIGHT_MM,
     BlockType,
 )
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FPS, RIG_INTRINSICS
 from jaxpose.assembly.state import (
     AssemblyState,
     BlockPlacement,
@@ -72,7 +73,7 @@ from jaxpose.assembly.state import (
 )
 from jaxpose.assembly.state_space import TARGET_MODELS, TargetModel, build_actions
 from jaxpose.core.geometry import PerspectiveCamera
-from jaxpose.synth.block_video_io import RIG_INTRINSICS, write_block_video
+from jaxpose.io.block_video import write_block_video
 from jaxpose.synth.raster import rasterize_scene
 from jaxpose.synth.rig import look_at_camera
 from jaxpose.synth.shading import (
@@ -91,8 +92,6 @@ from jaxpose.synth.shading import (
 __all__ = [
     "TABLE",
     "HAND",
-    "CAMERA_HEIGHT_MM",
-    "FPS",
     "KINDS",
     "TablePose",
     "HandPose",
@@ -116,8 +115,6 @@ __all__ = [
 
 TABLE = -1  #: label of table pixels
 HAND = -2  #: label of hand and arm pixels
-CAMERA_HEIGHT_MM = 606.0  #: camera centre above the table (assembly_rig.md)
-FPS = 30  #: frame rate of the rig (paper 003 sec. 5.1.1)
 KINDS = ("controlled", "child")
 
 _TABLE_RAW, _HAND_RAW = 255, 254  # raster labels (non-negative) of table and hands
@@ -760,7 +757,7 @@ class BlockVideo(NamedTuple):
     meta: dict
 
     def ground_truth(self) -> dict[str, Any]:
-        """The JSON-ready ground truth (``ground_truth.json`` of ``block_video_io``)."""
+        """The JSON-ready ground truth (``ground_truth.json`` of :mod:`jaxpose.io.block_video`)."""
         return {
             **self.meta,
             "n_frames": len(self.frame_states),
@@ -959,7 +956,7 @@ def build_video(
 
 
 def save_video(video: BlockVideo, out: str | os.PathLike) -> Path:
-    """Write ``video`` in the on-disk format of :mod:`jaxpose.synth.block_video_io`."""
+    """Write ``video`` in the on-disk format of :mod:`jaxpose.io.block_video`."""
     if not isinstance(video, BlockVideo):
         raise ValueError(f"video: expected a BlockVideo, got {type(video).__name__}")
     return write_block_video(

@@ -15,7 +15,7 @@ A scene (issue "Body models, motion capture and the test world", section "The te
    photographs (scikit-image's brick, grass, gravel), a real photograph as background, a
    directional light with a slow gain drift (lighting changes), motion blur along the subject's
    image motion, defocus blur and sensor noise.
-5. **Ground truth** (see :mod:`jaxpose.synth.scene_io` for the folder format): 3D joints, their
+5. **Ground truth** (see :mod:`jaxpose.io.people_scene` for the folder format): 3D joints, their
    projections and depths per view, silhouettes, part labels, the subject's parameters and the
    per-model parameters that the estimators of papers 000 and 001 are scored on.
 
@@ -33,13 +33,14 @@ from typing import Any
 
 import numpy as np
 
+from jaxpose._atomic import check_new_folder
 from jaxpose._checks import check_choice, check_int
-from jaxpose._io import check_new_folder
 from jaxpose.body import anthropometry, clothing, shape
 from jaxpose.body.joints import JOINT_INDEX, SEMANTIC_JOINTS
 from jaxpose.body.mocap import Clip, load_clip
 from jaxpose.core.geometry import PerspectiveCamera
-from jaxpose.synth import rig, scene_io, shading
+from jaxpose.io import people_scene
+from jaxpose.synth import rig, shading
 
 __all__ = [
     "BACKPACK_LABEL",
@@ -350,11 +351,11 @@ def write_people_scene(
     progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Render (:func:`render_scene`) and write a scene folder atomically
-    (:func:`jaxpose.synth.scene_io.write_scene`); returns the folder."""
+    (:func:`jaxpose.io.people_scene.write_scene`); returns the folder."""
     out = Path(out)
     check_new_folder("out", out)
     scene = render_scene(clip, frames, seed=seed, options=options, progress=progress)
-    return scene_io.write_scene(
+    return people_scene.write_scene(
         out, meta=scene.meta, cameras=scene.cameras, rgb=scene.rgb, masks=scene.masks,
         labels=scene.labels, ground_truth=scene.ground_truth, backgrounds=scene.backgrounds,
     )  # fmt: skip

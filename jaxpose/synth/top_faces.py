@@ -6,12 +6,14 @@ paints the same top faces as hard polygons (scikit-image ``draw.polygon``: every
 centre lies inside a face takes that face's colour and height), independently of the soft
 renderer, so registration tests and benchmarks have a frame whose true pose is known.
 
-Conventions are those of :mod:`jaxpose.render.templates`: a top face at height ``h`` (mm above
-the table) projects with ``s = FOCAL_PX / (CAMERA_HEIGHT_MM - h)`` px/mm, a sub-part point
-``(x, y)`` to the template offset ``s (x, -y)`` relative to the footprint centroid
-(:func:`jaxpose.render.templates.footprint_centroid_px`), and ``pose = (theta, tx, ty)`` puts
-the template offset ``u`` at image pixel ``R(theta) u + tau`` (eq. 7). Faces are painted lowest
-first, so a higher face covers a lower one, as seen from above.
+Conventions are those of :mod:`jaxpose.assembly.boxes`: a top face at height ``h`` (mm above
+the table) projects with ``s = FOCAL_PX / (CAMERA_HEIGHT_MM - h)`` px/mm (the rig's camera,
+:mod:`jaxpose.assembly.rig`), a sub-part point ``(x, y)`` to the template offset ``s (x, -y)``
+relative to the footprint centroid (the area-weighted centre of the projected faces, computed
+here in float64, as :func:`jaxpose.assembly.boxes.footprint_centroid_px` defines it), and
+``pose = (theta, tx, ty)`` puts the template offset ``u`` at image pixel ``R(theta) u + tau``
+(eq. 7). Faces are painted lowest first, so a higher face covers a lower one, as seen from
+above.
 
 Public API: ``draw_top_faces``.
 """
@@ -24,12 +26,8 @@ import numpy as np
 from skimage.draw import polygon
 
 from jaxpose._checks import check_array, host_values
-from jaxpose.render.templates import (
-    CAMERA_HEIGHT_MM,
-    FOCAL_PX,
-    BlockBoxes,
-    footprint_centroid_px,
-)
+from jaxpose.assembly.boxes import BlockBoxes
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
 
 __all__ = ["draw_top_faces"]
 
@@ -49,7 +47,7 @@ def draw_top_faces(image: np.ndarray, depth: np.ndarray, boxes: BlockBoxes, pose
         image: ``(H, W, 3)`` float RGB numpy array; painted pixels take the face colour.
         depth: ``(H, W)`` float numpy array; painted pixels take the face's height above the
             table in mm.
-        boxes: the sub-part's top faces (:func:`jaxpose.render.boxes_from_layout`); padding
+        boxes: the sub-part's top faces (:func:`jaxpose.assembly.boxes.boxes_from_layout`); padding
             rows (``present`` False) are skipped.
         pose: ``(theta [rad], tx [px], ty [px])`` of eq. 7.
 
@@ -67,13 +65,18 @@ def draw_top_faces(image: np.ndarray, depth: np.ndarray, boxes: BlockBoxes, pose
     if not isinstance(boxes, BlockBoxes):
         raise ValueError(f"boxes: expected a BlockBoxes, got {type(boxes).__name__}")
     theta, tx, ty = host_values(check_array("pose", pose, (3,))).astype(np.float64)
-    centre = np.asarray(footprint_centroid_px(boxes), np.float64)
-    rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
     top_mm = np.asarray(boxes.top_mm, np.float64)
+    present = np.asarray(boxes.present, bool)
+    scales = FOCAL_PX / (CAMERA_HEIGHT_MM - top_mm)
+    areas = np.where(present, 4 * np.prod(np.asarray(boxes.half_size_mm, np.float64), 1), 0.0)
+    areas = areas * scales**2
+    uv = np.asarray(boxes.centre_mm, np.float64) * [1.0, -1.0] * scales[:, None]
+    centre = (areas[:, None] * uv).sum(0) / areas.sum()
+    rot = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
     for b in np.argsort(top_mm, kind="stable"):
-        if not boxes.present[b]:
+        if not present[b]:
             continue
-        scale = FOCAL_PX / (CAMERA_HEIGHT_MM - top_mm[b])
+        scale = scales[b]
         hx, hy = np.asarray(boxes.half_size_mm[b], np.float64)
         angle = float(boxes.angle[b])
         ca, sa = np.cos(angle), np.sin(angle)

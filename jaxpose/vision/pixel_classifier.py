@@ -41,7 +41,7 @@ from jaxpose._checks import (
     check_rng,
     host_values,
 )
-from jaxpose._io import atomic_savez
+from jaxpose._atomic import atomic_savez
 from jaxpose.core.gmm_fit import kmeans_plus_plus
 
 __all__ = [

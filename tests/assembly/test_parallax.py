@@ -9,11 +9,11 @@ from scipy import ndimage
 from jaxpose.assembly import parallax as px
 from jaxpose.assembly import registration as reg
 from jaxpose.assembly.blocks import LIBRARY, block_index
+from jaxpose.assembly.boxes import boxes_from_layout, footprint_centroid_px
+from jaxpose.assembly.rig import RIG_INTRINSICS
 from jaxpose.assembly.state import AssemblyState, BlockPlacement, layout
 from jaxpose.core.lsq import multistart_least_squares
-from jaxpose.render import boxes_from_layout, footprint_centroid_px
 from jaxpose.synth import blocks as world
-from jaxpose.synth.block_video_io import RIG_INTRINSICS
 
 P = BlockPlacement.on_lattice
 PRINCIPAL = np.array([RIG_INTRINSICS.cx, RIG_INTRINSICS.cy])

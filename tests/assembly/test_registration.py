@@ -4,13 +4,13 @@ import itertools
 
 import numpy as np
 import pytest
+from helpers import warp_residuals_reference
 from scipy.optimize import least_squares, linear_sum_assignment
 
 import jaxpose.assembly.registration as reg
-from benchmarks.assembly.registration import numpy_residual
 from jaxpose.assembly import placement
+from jaxpose.assembly.boxes import boxes_from_layout
 from jaxpose.assembly.state import BlockPlacement
-from jaxpose.render import boxes_from_layout
 from jaxpose.synth.top_faces import draw_top_faces
 
 P = BlockPlacement
@@ -107,8 +107,9 @@ def test_best_cost_is_no_worse_than_scipy_trf_from_the_same_starts(templates):
     flat = np.asarray(t[0], np.float64).reshape(-1, 3)
     starts = np.asarray(reg.registration_starts(centroid, R), np.float64)[0]
     args = (rgb, present, flat, offsets)
-    scipy_best = min(least_squares(numpy_residual, s, method="trf", args=args).cost for s in starts)
-    ours_cost = 0.5 * np.sum(numpy_residual(np.asarray(ours.pose[0, 0], np.float64), *args) ** 2)
+    residuals = warp_residuals_reference  # independent numpy eq. 7 (tests/helpers.py)
+    scipy_best = min(least_squares(residuals, s, method="trf", args=args).cost for s in starts)
+    ours_cost = 0.5 * np.sum(residuals(np.asarray(ours.pose[0, 0], np.float64), *args) ** 2)
     assert ours_cost <= scipy_best * 1.001
 
 

@@ -321,8 +321,8 @@ def test_bad_per_video():
 
 def test_annotated_states_are_the_written_videos_states(tmp_path):
     from jaxpose.eval.assembly_metrics import annotated_states
+    from jaxpose.io.block_video import read_block_video
     from jaxpose.synth import blocks
-    from jaxpose.synth.block_video_io import read_block_video
 
     config = blocks.VideoConfig(hold_frames=(4, 4), reach_frames=1)
     video = blocks.build_video("pyramid", "controlled", 2, config=config)
@@ -337,7 +337,7 @@ def test_annotated_states_are_the_written_videos_states(tmp_path):
 
 
 def _unannotated(tmp_path):
-    from jaxpose.synth.block_video_io import write_block_video
+    from jaxpose.io.block_video import write_block_video
 
     rgb = np.zeros((1, 240, 320, 3), np.uint8)
     return write_block_video(tmp_path / "bare", rgb=rgb, depth_mm=np.full((1, 240, 320), 500.0))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from jaxpose.assembly.state import edges_with_poses, layout
+from jaxpose.io.block_video import read_block_video
 from jaxpose.methods import assembly_fusion
 from jaxpose.methods import assembly_parser as ap
-from jaxpose.synth.block_video_io import read_block_video
 from jaxpose.synth.blocks import VideoConfig, build_video, save_video
 
 # The demo's settings, in its xdist group: one worker compiles the registration programs of them

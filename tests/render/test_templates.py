@@ -6,18 +6,20 @@ import numpy as np
 import pytest
 
 from jaxpose.assembly.blocks import LIBRARY
+from jaxpose.assembly.boxes import BlockBoxes, boxes_from_layout, footprint_centroid_px
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
 from jaxpose.assembly.state import BlockPlacement
-from jaxpose.render import (
-    CAMERA_HEIGHT_MM,
-    FOCAL_PX,
-    BlockBoxes,
-    boxes_from_layout,
-    footprint_centroid_px,
-    render_template,
-)
+from jaxpose.render import render_template
 
 P = BlockPlacement
 SHAPE = (64, 80)
+RIG = {"focal_px": FOCAL_PX, "camera_height_mm": CAMERA_HEIGHT_MM}
+
+
+def _centred(boxes, shape, pose=None, **options):
+    """The template with its origin at the footprint centroid, as registration renders it."""
+    origin = footprint_centroid_px(boxes)
+    return render_template(boxes, shape, pose, origin_px=origin, **RIG, **options)
 
 
 def _scale(top_mm):
@@ -27,7 +29,7 @@ def _scale(top_mm):
 @pytest.mark.parametrize("block, turns", [(0, 0), (5, 0), (6, 1)])
 def test_single_block_area_colour_and_depth(block, turns):
     boxes = boxes_from_layout({block: P(0.0, 0.0, 0.0, turns)})
-    t = render_template(boxes, SHAPE)
+    t = _centred(boxes, SHAPE)
     length, width, height = LIBRARY[block].size_mm
     expected_area = length * width * _scale(height) ** 2  # mm^2 -> px^2 on the top face
     assert float(t.alpha.sum()) == pytest.approx(expected_area, rel=0.02)
@@ -49,7 +51,7 @@ def test_single_block_area_colour_and_depth(block, turns):
 def test_highest_face_wins_and_depth_is_its_height():
     # A green 2x2 on the right half of a red 2x4.
     boxes = boxes_from_layout({4: P(0.0, 0.0, 0.0, 0), 1: P(16.0, 0.0, 19.2, 0)})
-    t = render_template(boxes, SHAPE, centred=False)
+    t = render_template(boxes, SHAPE, **RIG)
     cy, cx = (SHAPE[0] - 1) / 2, (SHAPE[1] - 1) / 2
     right = (int(round(cy)), int(round(cx + 16 * _scale(38.4))))
     left = (int(round(cy)), int(round(cx - 16 * _scale(19.2))))
@@ -61,7 +63,7 @@ def test_highest_face_wins_and_depth_is_its_height():
 
 def test_table_y_points_up_the_image_and_turns_are_clockwise_on_screen():
     boxes = boxes_from_layout({0: P(32.0, 48.0, 0.0, 0)})
-    t = render_template(boxes, SHAPE, centred=False)
+    t = render_template(boxes, SHAPE, **RIG)
     rows, cols = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]]
     a = np.asarray(t.alpha)
     u = (a * cols).sum() / a.sum() - (SHAPE[1] - 1) / 2
@@ -71,7 +73,7 @@ def test_table_y_points_up_the_image_and_turns_are_clockwise_on_screen():
     np.testing.assert_allclose(footprint_centroid_px(boxes), [32 * s, -48 * s], atol=1e-4)
     # Pose rotation theta turns the +u axis towards +v (eq. 7 convention).
     long = boxes_from_layout({4: P(0.0, 0.0, 0.0, 0)})
-    turned = render_template(long, SHAPE, jnp.array([np.pi / 2, 39.5, 31.5]))
+    turned = _centred(long, SHAPE, jnp.array([np.pi / 2, 39.5, 31.5]))
     a = np.asarray(turned.alpha) > 0.5
     assert np.ptp(np.nonzero(a)[0]) > np.ptp(np.nonzero(a)[1])
 
@@ -81,7 +83,7 @@ def test_template_gradient_matches_central_differences():
     weights = jax.random.normal(jax.random.key(0), (*SHAPE, 3))
 
     def f(pose):
-        t = render_template(boxes, SHAPE, pose, softness_px=1.0)
+        t = _centred(boxes, SHAPE, pose, softness_px=1.0)
         return jnp.sum(weights * t.rgb) + 0.01 * jnp.sum(t.depth * weights[..., 0])
 
     pose = jnp.array([0.4, 40.3, 31.7])
@@ -97,26 +99,30 @@ def test_padding_rows_are_not_drawn():
     padded = boxes_from_layout({3: P(0.0, 0.0, 0.0, 0)}, max_blocks=3)
     assert padded.present.tolist() == [True, False, False]
     np.testing.assert_allclose(
-        render_template(padded, SHAPE).rgb, render_template(one, SHAPE).rgb, atol=1e-6
+        _centred(padded, SHAPE).rgb, _centred(one, SHAPE).rgb, atol=1e-6
     )
 
 
 def test_bad_input_is_rejected():
     boxes = boxes_from_layout({0: P(0.0, 0.0, 0.0, 0)})
     with pytest.raises(ValueError, match="boxes"):
-        render_template({"centre_mm": 0}, SHAPE)
+        render_template({"centre_mm": 0}, SHAPE, **RIG)
     with pytest.raises(ValueError, match="shape"):
-        render_template(boxes, (64,))
+        render_template(boxes, (64,), **RIG)
     with pytest.raises(ValueError, match="pose"):
-        render_template(boxes, SHAPE, jnp.zeros(2))
+        render_template(boxes, SHAPE, jnp.zeros(2), **RIG)
     with pytest.raises(ValueError, match="pose"):
-        render_template(boxes, SHAPE, jnp.array([0.0, np.nan, 1.0]))
+        render_template(boxes, SHAPE, jnp.array([0.0, np.nan, 1.0]), **RIG)
     with pytest.raises(ValueError, match="top_mm"):
-        render_template(boxes, SHAPE, camera_height_mm=10.0)
+        render_template(boxes, SHAPE, focal_px=FOCAL_PX, camera_height_mm=10.0)
     with pytest.raises(ValueError, match="half_size_mm"):
-        render_template(boxes._replace(half_size_mm=np.zeros((1, 2), np.float32)), SHAPE)
+        render_template(boxes._replace(half_size_mm=np.zeros((1, 2), np.float32)), SHAPE, **RIG)
     with pytest.raises(ValueError, match="boxes.colour"):
-        render_template(boxes._replace(colour=np.zeros((2, 3), np.float32)), SHAPE)
+        render_template(boxes._replace(colour=np.zeros((2, 3), np.float32)), SHAPE, **RIG)
+    with pytest.raises(ValueError, match="origin_px"):
+        render_template(boxes, SHAPE, origin_px=np.zeros(3), **RIG)
+    with pytest.raises(TypeError, match="focal_px"):
+        render_template(boxes, SHAPE)  # the camera is the caller's: render knows no rig
     with pytest.raises(ValueError, match="placements"):
         boxes_from_layout({99: P(0.0, 0.0, 0.0, 0)})
     with pytest.raises(ValueError, match="max_blocks"):

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from jaxpose.assembly.blocks import BRICK_HEIGHT_MM, LIBRARY, STUD_HEIGHT_MM
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, RIG_INTRINSICS
 from jaxpose.assembly.state import (
     AssemblyState,
     BlockPlacement,
@@ -13,7 +14,6 @@ from jaxpose.assembly.state import (
     layout,
 )
 from jaxpose.synth import blocks as B
-from jaxpose.synth.block_video_io import RIG_INTRINSICS
 
 FAST = B.VideoConfig(hold_frames=(6, 7), reach_frames=2)
 FAST_CHILD = B.VideoConfig(**{**B.CHILD.__dict__, "hold_frames": (6, 8), "reach_frames": 2})
@@ -50,8 +50,8 @@ def test_depth_matches_analytic_heights():
     ux = place[0].x_mm  # +-16 mm: the canonical frame may be the half-turned one
     assert abs(ux) == 16.0
     rows, cols = np.indices(frame.labels.shape)
-    top1 = B.CAMERA_HEIGHT_MM - BRICK_HEIGHT_MM
-    top2 = B.CAMERA_HEIGHT_MM - 2 * BRICK_HEIGHT_MM
+    top1 = CAMERA_HEIGHT_MM - BRICK_HEIGHT_MM
+    top2 = CAMERA_HEIGHT_MM - 2 * BRICK_HEIGHT_MM
     assert np.isclose(top1, 586.8)
     x, y = _table_points(rows, cols, top1)
     studs = LIBRARY[4].stud_positions_mm()[:, :2]
@@ -77,7 +77,7 @@ def test_depth_matches_analytic_heights():
     np.testing.assert_allclose(frame.depth_mm[face2], top2, atol=0.5)
     # the table far from the blocks
     table = frame.labels == B.TABLE
-    np.testing.assert_allclose(frame.depth_mm[table], B.CAMERA_HEIGHT_MM, atol=0.5)
+    np.testing.assert_allclose(frame.depth_mm[table], CAMERA_HEIGHT_MM, atol=0.5)
 
 
 @pytest.mark.parametrize("yaw", [0.0, np.pi / 2])
@@ -86,7 +86,7 @@ def test_footprint_and_position_follow_the_projection(yaw):
     state = _state((4, (0, 0, 0, 0)), (5, (0, 0, 1, 0)))
     x0, y0 = 10.0, 20.0
     frame = B.render_state(state, [B.TablePose(x0, y0, yaw)])
-    depth = B.CAMERA_HEIGHT_MM - 2 * BRICK_HEIGHT_MM
+    depth = CAMERA_HEIGHT_MM - 2 * BRICK_HEIGHT_MM
     length, width, _ = LIBRARY[5].size_mm
     ex, ey = (length, width) if yaw == 0 else (width, length)
     k = RIG_INTRINSICS
@@ -108,7 +108,7 @@ def test_hands_are_labelled_and_effects_apply():
     frame = B.render_state(state, [B.TablePose(0, 0, 0)], hands=[hand], effects=effects, rng=1)
     hand_px = frame.labels == B.HAND
     assert hand_px.sum() > 500
-    assert np.nanmax(frame.depth_mm[hand_px]) < B.CAMERA_HEIGHT_MM - 80  # hovering above
+    assert np.nanmax(frame.depth_mm[hand_px]) < CAMERA_HEIGHT_MM - 80  # hovering above
     assert 0.02 < np.isnan(frame.depth_mm).mean() < 0.08
     # the hand hides part of the brick (fingertips reach the table origin)
     assert (frame.labels == 5).sum() < 29 * 14

@@ -6,7 +6,8 @@ import pytest
 from jaxpose import cli
 from jaxpose.body.joints import JOINT_INDEX
 from jaxpose.body.mocap import CLIPS, load_clip
-from jaxpose.synth import people, scene_io
+from jaxpose.io import people_scene
+from jaxpose.synth import people
 
 SMALL = people.SceneOptions(views=4, image_size=(120, 160))
 INTERIOR = ("pelvis", "spine", "neck", "l_elbow", "r_elbow", "l_knee", "r_knee", "l_hip", "r_hip")
@@ -86,7 +87,7 @@ def test_cli_writes_a_readable_scene(tmp_path, capsys):
     code = cli.main(["synth", "people", "--clip", "10_04", "--frames", "10:12", "--views", "1",
                      "--size", "160x120", "--out", str(out), "--quiet", "--seed", "3"])  # fmt: skip
     assert code == 0
-    scene = scene_io.read_scene(out)
+    scene = people_scene.read_scene(out)
     assert scene.n_views == 1 and scene.n_frames == 2 and scene.image_size == (120, 160)
     assert scene.meta["clip"] == "10_04" and scene.meta["seed"] == 3
     assert scene.rgb(0, 1).shape == (120, 160, 3)

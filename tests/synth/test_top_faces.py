@@ -5,8 +5,10 @@ import pytest
 from scipy import ndimage
 
 from jaxpose.assembly.blocks import LIBRARY
+from jaxpose.assembly.boxes import boxes_from_layout, footprint_centroid_px
+from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
 from jaxpose.assembly.state import BlockPlacement
-from jaxpose.render import CAMERA_HEIGHT_MM, FOCAL_PX, boxes_from_layout, render_template
+from jaxpose.render import render_template
 from jaxpose.synth.top_faces import draw_top_faces
 
 P = BlockPlacement
@@ -45,7 +47,14 @@ def test_agrees_with_the_soft_template_away_from_the_edges():
     boxes = boxes_from_layout(STACKED)
     for pose in ([0.4, 48.3, 37.6], [2.3, 52.0, 41.2], [-1.1, 45.5, 40.0]):
         rgb, depth = _paint(boxes, pose)
-        soft = render_template(boxes, SHAPE, np.array(pose, np.float32))
+        soft = render_template(
+            boxes,
+            SHAPE,
+            np.array(pose, np.float32),
+            focal_px=FOCAL_PX,
+            camera_height_mm=CAMERA_HEIGHT_MM,
+            origin_px=footprint_centroid_px(boxes),
+        )
         alpha = np.asarray(soft.alpha)
         # Away from every face edge: the painted height is constant over a 5 x 5 window.
         flat = ndimage.maximum_filter(depth, 5) == ndimage.minimum_filter(depth, 5)

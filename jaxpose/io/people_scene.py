@@ -40,7 +40,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from jaxpose._io import check_new_folder, staged_folder
+from jaxpose._atomic import check_new_folder, staged_folder
 from jaxpose.core.geometry import OrthographicCamera, PerspectiveCamera
 
 __all__ = [

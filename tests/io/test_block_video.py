@@ -1,4 +1,4 @@
-"""Tests of the block-video folder format (jaxpose.synth.block_video_io)."""
+"""Tests of the block-video folder format (jaxpose.io.block_video)."""
 
 import json
 
@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from jaxpose.assembly.blocks import LIBRARY
-from jaxpose.synth import block_video_io as io
+from jaxpose.assembly.rig import RIG_INTRINSICS
+from jaxpose.io import block_video as io
 from jaxpose.synth import blocks as B
 
 
@@ -32,7 +33,7 @@ def test_round_trip(tmp_path):
     )
     video = io.read_block_video(out)
     assert video.n_frames == 3 and video.keyframes == (0, 2) and video.fps == 30.0
-    assert video.intrinsics == io.RIG_INTRINSICS and video.library == LIBRARY
+    assert video.intrinsics == RIG_INTRINSICS and video.library == LIBRARY
     np.testing.assert_allclose(video.intrinsics.K[0, 0], 268.9122)
     for t in range(3):
         np.testing.assert_array_equal(video.rgb(t), rgb[t])

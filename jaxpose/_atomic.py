@@ -1,7 +1,14 @@
-"""Atomic file writes: nothing on disk is ever half-written (DESIGN.md, "Bad input")."""
+"""Atomic file writes: nothing on disk is ever half-written (DESIGN.md, "Bad input").
+
+The one implementation of atomic files and folders, used by every layer that writes (the
+pixel classifier and limb priors below ``jaxpose.io``, the folder formats of ``jaxpose.io``,
+the parser's model folders, the CLI's and the benchmarks' JSON), so it sits at the bottom of
+the layers beside ``jaxpose._checks``.
+"""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -12,7 +19,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-__all__ = ["atomic_write", "atomic_savez", "check_new_folder", "staged_folder"]
+__all__ = ["atomic_write", "atomic_savez", "write_json_atomic", "check_new_folder", "staged_folder"]
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -> Path:
@@ -39,6 +46,20 @@ def atomic_savez(
     """:func:`atomic_write` of ``arrays`` as the ``.npz`` file ``path``."""
     save = np.savez_compressed if compressed else np.savez
     return atomic_write(path, lambda f: save(f, **arrays))
+
+
+def write_json_atomic(
+    path: str | os.PathLike,
+    payload: object,
+    *,
+    indent: int = 2,
+    sort_keys: bool = False,
+    allow_nan: bool = True,
+) -> Path:
+    """:func:`atomic_write` of ``payload`` as JSON text (``json.dumps`` with these options, then
+    a newline) to ``path``; a payload that does not serialise leaves ``path`` untouched."""
+    text = json.dumps(payload, indent=indent, sort_keys=sort_keys, allow_nan=allow_nan) + "\n"
+    return atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def check_new_folder(name: str, out: str | os.PathLike) -> Path:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxpose.core.geometry import OrthographicCamera, PerspectiveCamera
-from jaxpose.synth import scene_io
+from jaxpose.io import people_scene
 
 
 def _cameras():
@@ -29,7 +29,7 @@ def _arrays(seed=0, views=2, frames=3, size=(48, 64)):
 
 def _write_default(out):
     rgb, masks, labels, truth = _arrays()
-    return scene_io.write_scene(out, meta={}, cameras=_cameras(), rgb=rgb, masks=masks,
+    return people_scene.write_scene(out, meta={}, cameras=_cameras(), rgb=rgb, masks=masks,
                                 labels=labels, ground_truth=truth)  # fmt: skip
 
 
@@ -37,7 +37,7 @@ def test_round_trip(tmp_path):
     rgb, masks, labels, truth = _arrays()
     cameras = _cameras()
     plates = np.random.default_rng(5).integers(0, 256, (2, 48, 64, 3), dtype=np.uint8)
-    out = scene_io.write_scene(
+    out = people_scene.write_scene(
         tmp_path / "scene",
         meta={"clip": "01_01", "seed": 3},
         cameras=cameras,
@@ -47,7 +47,7 @@ def test_round_trip(tmp_path):
         ground_truth=truth,
         backgrounds=plates,
     )
-    scene = scene_io.read_scene(out)
+    scene = people_scene.read_scene(out)
     assert scene.n_views == 2 and scene.n_frames == 3 and scene.image_size == (48, 64)
     assert scene.meta["clip"] == "01_01" and scene.meta["seed"] == 3
     for view in range(2):
@@ -69,7 +69,7 @@ def test_failed_write_leaves_nothing(tmp_path, monkeypatch):
     def broken_savez(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(scene_io.np, "savez_compressed", broken_savez)
+    monkeypatch.setattr(people_scene.np, "savez_compressed", broken_savez)
     with pytest.raises(OSError, match="disk full"):
         _write_default(tmp_path / "scene")
     assert list(tmp_path.iterdir()) == []
@@ -92,7 +92,7 @@ def test_bad_arguments(tmp_path, change, message):
     )
     change(args)
     with pytest.raises(ValueError, match=message):
-        scene_io.write_scene(tmp_path / "scene", **args)
+        people_scene.write_scene(tmp_path / "scene", **args)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -105,15 +105,15 @@ def test_existing_folder_is_refused(tmp_path):
 
 def test_malformed_folders(tmp_path):
     with pytest.raises(FileNotFoundError, match="scene.json"):
-        scene_io.read_scene(tmp_path)
+        people_scene.read_scene(tmp_path)
     (tmp_path / "scene.json").write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
-        scene_io.read_scene(tmp_path)
+        people_scene.read_scene(tmp_path)
     (tmp_path / "scene.json").write_text(json.dumps({"format": "other"}))
     with pytest.raises(ValueError, match="format must be"):
-        scene_io.read_scene(tmp_path)
+        people_scene.read_scene(tmp_path)
     header = {
-        "format": scene_io.SCENE_FORMAT,
+        "format": people_scene.SCENE_FORMAT,
         "version": 1,
         "image_size": [4, 4],
         "n_frames": 1,
@@ -121,4 +121,4 @@ def test_malformed_folders(tmp_path):
     }
     (tmp_path / "scene.json").write_text(json.dumps(header))
     with pytest.raises(ValueError, match=r"cameras\[0\]: kind must be"):
-        scene_io.read_scene(tmp_path)
+        people_scene.read_scene(tmp_path)

@@ -35,19 +35,18 @@ import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import cv2
 import numpy as np
 
+from jaxpose._atomic import check_new_folder, staged_folder
 from jaxpose._checks import check_array, check_int
-from jaxpose._io import check_new_folder, staged_folder
 from jaxpose.assembly.blocks import LIBRARY, BlockType, library_from_json, library_to_json
+from jaxpose.assembly.rig import RIG_INTRINSICS, Intrinsics
 from jaxpose.assembly.state import AssemblyState, state_from_json
 
 __all__ = [
-    "Intrinsics",
-    "RIG_INTRINSICS",
     "BlockVideoFolder",
     "write_block_video",
     "read_block_video",
@@ -56,51 +55,6 @@ __all__ = [
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _GREY, _RGB = 0, 2  # PNG colour types
 _HAND_PNG = 255
-
-
-class Intrinsics(NamedTuple):
-    """Pinhole intrinsics (pixels), radial distortion ``k1, k2`` and image size."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    k1: float
-    k2: float
-    width: int
-    height: int
-
-    @property
-    def K(self) -> np.ndarray:
-        """``(3, 3)`` float64 calibration matrix."""
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
-
-    def to_json(self) -> dict[str, float | int]:
-        return dict(self._asdict())
-
-    @classmethod
-    def from_json(cls, data: Any, where: str = "intrinsics") -> Intrinsics:
-        """Read :meth:`to_json` output; ``ValueError`` naming ``where`` and the field."""
-        if not isinstance(data, Mapping):
-            raise ValueError(f"{where}: expected a JSON object")
-        values = []
-        for name in cls._fields:
-            if name not in data:
-                raise ValueError(f"{where}: missing field {name!r}")
-            v = data[name]
-            if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
-                raise ValueError(f"{where}: {name}: expected a finite number, got {v!r}")
-            if name in ("width", "height") and (int(v) != v or v < 1):
-                raise ValueError(f"{where}: {name}: expected a positive integer, got {v!r}")
-            if name in ("fx", "fy") and v <= 0:
-                raise ValueError(f"{where}: {name}: expected a positive focal length, got {v!r}")
-            values.append(int(v) if name in ("width", "height") else float(v))
-        return cls(*values)
-
-
-#: The published intrinsics of paper 003's Primesense Carmine (``assembly_rig.md``); ``cy`` is
-#: as published (equal to ``cx``).
-RIG_INTRINSICS = Intrinsics(268.9122, 269.5376, 158.4105, 158.4105, 0.0428, -0.1565, 320, 240)
 
 
 def _png_header(path: Path) -> tuple[int, int, int, int]:
