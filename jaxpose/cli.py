@@ -44,7 +44,7 @@ def _assembly_scene() -> str:
 
     from jaxpose.eval.assembly_metrics import annotated_states, video_metrics
     from jaxpose.io.block_video import read_block_video
-    from jaxpose.methods import assembly_parser as parser
+    from jaxpose.methods import assembly as parser
 
     with tempfile.TemporaryDirectory(prefix="jaxpose-demo-") as scratch:
         train, test = _assembly_demo_folders(Path(scratch))
@@ -140,7 +140,7 @@ def _assembly(args: argparse.Namespace) -> int:
 
     import jax
 
-    from jaxpose.methods import assembly_parser as parser
+    from jaxpose.methods import assembly as parser
 
     if args.json is not None and Path(args.json).is_dir():
         raise ValueError(f"--json: {args.json} is a folder, expected a file path")

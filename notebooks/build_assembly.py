@@ -25,7 +25,7 @@ RGB-D video: each state is a graph whose vertices are blocks and whose directed 
 relative pose of two joined blocks (sec. 3.1). Every image is explained by rendering a template
 of each sub-part of a hypothesised state and registering it to the image (eqs. 2, 7); the best
 sequence of states is decoded with Viterbi max-sum and beam pruning (eqs. 5, 6). This
-walkthrough runs `jaxpose.methods.assembly_parser` on videos of the synthetic test world
+walkthrough runs `jaxpose.methods.assembly` on videos of the synthetic test world
 (`jaxpose.synth.blocks`, sec. 5.1) and shows
 
 1. the image pre-processing pipeline of Fig. 7 (sec. 5.2) on a child's-play frame with a hand,
@@ -56,7 +56,7 @@ from skimage.segmentation import find_boundaries
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM
 from jaxpose.assembly.state import edges_with_poses
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
-from jaxpose.methods import assembly_parser as parser
+from jaxpose.methods import assembly as parser
 from jaxpose.synth import blocks
 from jaxpose.io.block_video import read_block_video
 from jaxpose.vision.pixel_classifier import BLOCKS, HANDS, classify_pixels

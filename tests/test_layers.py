@@ -33,7 +33,7 @@ def test_the_package_keeps_every_contract():
         # render is below assembly: the old cycle, render building boxes from assembly states
         ("render/templates.py", "import jaxpose.assembly.state", "Layers"),
         # an estimator reading its input through the test world
-        ("methods/assembly_fusion.py", "import jaxpose.synth.blocks", "Layers"),
+        ("methods/assembly/fusion.py", "import jaxpose.synth.blocks", "Layers"),
         # io is below synth; core is at the bottom
         ("core/hmm.py", "import jaxpose.io.block_video", "Layers"),
         # synth may stand above render in the layers but must never use it (honest world)

@@ -30,7 +30,7 @@ Protocol (sec. 6.1):
   the held-out video reaches is in no fold's space, so those keyframes cannot be right at the
   state level.
 
-Combined RGB-D (``jaxpose.methods.assembly_fusion``): ``combined_sum`` is the paper's sum of the
+Combined RGB-D (``jaxpose.methods.assembly.fusion``): ``combined_sum`` is the paper's sum of the
 RGB and depth log-likelihoods (sec. 5.3.2), ``combined`` the sum with the depth term weighted by
 ``w`` from ``DEPTH_WEIGHTS``, chosen on training videos only (``fusion``):
 
@@ -78,8 +78,15 @@ from jaxpose.eval.assembly_metrics import (
     macro_average,
     video_metrics,
 )
-from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
-from jaxpose.methods.assembly_parser import AssemblyModel, ParserSettings, VideoScores, decode
+from jaxpose.methods.assembly import (
+    DEPTH_WEIGHTS,
+    AssemblyModel,
+    ParserSettings,
+    VideoScores,
+    combine,
+    decode,
+    select_depth_weight,
+)
 from jaxpose.synth.blocks import state_sequence, video_plan
 
 CONTROLLED_SEED, CHILD_SEED = 0, 1

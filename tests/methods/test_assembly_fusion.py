@@ -1,12 +1,11 @@
-"""Weighted RGB-D fusion of the parser's scores (jaxpose.methods.assembly_fusion)."""
+"""Weighted RGB-D fusion of the parser's scores (jaxpose.methods.assembly.fusion)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
-from jaxpose.methods.assembly_parser import VideoScores
+from jaxpose.methods.assembly import DEPTH_WEIGHTS, VideoScores, combine, select_depth_weight
 
 
 def _scores(seed: int, shape=(5, 7)) -> dict[str, VideoScores]:

@@ -9,8 +9,7 @@ import pytest
 
 from jaxpose.assembly.state import edges_with_poses, layout
 from jaxpose.io.block_video import read_block_video
-from jaxpose.methods import assembly_fusion
-from jaxpose.methods import assembly_parser as ap
+from jaxpose.methods import assembly as ap
 from jaxpose.synth.blocks import VideoConfig, build_video, save_video
 
 # The demo's settings, in its xdist group: one worker compiles the registration programs of them
@@ -177,10 +176,10 @@ def test_modalities_share_one_pass_and_reachable_states_suffice(world):
         every["combined"].log_lik, every["rgb"].log_lik + every["depth"].log_lik
     )
     # the fusion module's weight 1 is the paper's sum, scores and timings; 0 is RGB alone
-    fused = assembly_fusion.combine(every, 1.0)
+    fused = ap.combine(every, 1.0)
     np.testing.assert_array_equal(fused.log_lik, every["combined"].log_lik)
     assert fused.timings == every["combined"].timings
-    rgb_only = assembly_fusion.combine(every, 0.0)
+    rgb_only = ap.combine(every, 0.0)
     np.testing.assert_array_equal(
         ap.decode(model, rgb_only).path, ap.decode(model, every["rgb"]).path
     )

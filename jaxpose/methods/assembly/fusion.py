@@ -21,7 +21,7 @@ pixel counts. ``w`` is a hyperparameter to be chosen on training data
 (:func:`select_depth_weight`, over :data:`DEPTH_WEIGHTS`; ``benchmarks/assembly/parsing.py``
 selects it by nested leave-one-video-out cross-validation), never on the test videos.
 
-The module is separate from :mod:`jaxpose.methods.assembly_parser` on purpose: it only combines
+The module is separate from :mod:`jaxpose.methods.assembly.scoring` on purpose: it only combines
 scores that the parser has registered, so the registration (hours on the benchmark's sets, and
 keyed by the parser's code in the benchmark's score store) does not depend on it.
 
@@ -36,7 +36,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from jaxpose._checks import check_nonnegative
-from jaxpose.methods.assembly_parser import VideoScores
+from jaxpose.methods.assembly.scoring import VideoScores
 
 __all__ = ["DEPTH_WEIGHTS", "combine", "select_depth_weight"]
 
