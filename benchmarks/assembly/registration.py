@@ -36,15 +36,11 @@ from tqdm import tqdm
 
 from benchmarks._timing import best_time, ratio
 from jaxpose._threads import available_cores
-from jaxpose.assembly.registration import register as jaxpose_register
-from jaxpose.assembly.registration import (
-    registration_starts,
-    render_parts,
-    template_offsets,
-    template_size_px,
-)
-from jaxpose.assembly.state import BlockPlacement
 from jaxpose.assembly.boxes import boxes_from_layout
+from jaxpose.assembly.registration import register as jaxpose_register
+from jaxpose.assembly.registration import registration_starts
+from jaxpose.assembly.residuals import render_parts, template_offsets, template_size_px
+from jaxpose.assembly.state import BlockPlacement
 from jaxpose.synth.top_faces import draw_top_faces
 
 SHAPE = (240, 320)
@@ -84,7 +80,7 @@ def hypotheses(quick: bool) -> list[list[dict]]:
 
 
 def numpy_residual(params, image, present, template, offsets):
-    """:func:`jaxpose.assembly.registration.warp_residuals` in numpy / scipy.ndimage (float64):
+    """:func:`jaxpose.assembly.residuals.warp_residuals` in numpy / scipy.ndimage (float64):
     an independent bilinear sampler; outside the image, the bare table (value 0, full weight)."""
     cos, sin = np.cos(params[0]), np.sin(params[0])
     x = cos * offsets[:, 0] - sin * offsets[:, 1] + params[1]

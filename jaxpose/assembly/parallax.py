@@ -31,7 +31,7 @@ sampled where its own motion puts it (highest layer first):
     d_l = R^T k_l (tau - c - R o),
 
 and the residual is ``r(u) = w(x) (I(x) - M(u))`` as in eq. 7
-(:func:`jaxpose.assembly.registration.layered_residuals`). At ``d = 0`` the composite is
+(:func:`jaxpose.assembly.residuals.layered_residuals`). At ``d = 0`` the composite is
 the canonical template (the layers partition its faces and the soft z-order of
 :mod:`jaxpose.render.templates` composites faces in the same order), so one-level sub-parts
 register exactly as before. Hidden side faces and lens distortion stay out of the model.

@@ -1,23 +1,8 @@
-"""Template registration and hypothesis scores of paper 003 (sec. 4.1.1 eq. 2, 4.2.2 eq. 7, 5.3).
+"""Multi-start template registration of paper 003 (sec. 5.3.2, eq. 7).
 
-**Residual (eq. 7).** A sub-part's template ``T`` (:func:`jaxpose.render.render_template`, in
-its canonical pose: ``theta = 0``, footprint centroid at the centre of an ``S x S`` grid) is
-placed in the image ``I`` by a planar rigid motion ``(theta, tx, ty)`` in pixel coordinates:
-the template pixel at offset ``u`` from the grid centre lands on image pixel
-``x = R(theta) u + tau``. The residual of template pixel ``u`` and channel ``c`` is
-
-    r(u, c) = w(x) (I(x, c) - T(u, c)),
-
-with ``I`` sampled bilinearly (``jaxpose.kernels.bilinear``) and ``w(x)`` the bilinearly
-sampled indicator of *present* pixels: pixels classified as hands are missing data (sec.
-5.3.2). The pre-processed image is zero on the background (sec. 5.2), as is the template around
-the blocks, so block pixels of the image that the template leaves uncovered count against it.
-Samples outside the image are bare table (``I = 0``, ``w = 1``): the overhead camera frames the
-work surface (sec. 5.1.1), so an assembly lies in view, and a template slid off the image pays
-for its blocks there as on the empty table. (With those samples missing instead, a sub-part
-that the frame does not show could hide off the image for free: on the child set a removed
-two-block sub-part was kept, parked past the top edge.) RGB is in [0, 1]; depth is the height
-above the table in mm (0 on the background).
+Each template (:mod:`jaxpose.assembly.residuals`) is registered to the image by minimising the
+residual of eq. 7 over a planar rigid motion ``(theta [rad], tx [px], ty [px])`` from many
+starts; :func:`register` returns the best pose and SSE of every (template, segment) problem.
 
 **Starts and batching (sec. 5.3.2).** Every template is registered from every segment
 centroid with 25 rotations uniformly spaced on the circle; every (template, segment) pair is an
@@ -28,69 +13,37 @@ the coarse level below and one per grid (and model kind) for full resolution. On
 CPU the program runs once per pair, the pairs spread over host threads (:func:`register`'s
 ``threads``), since one call's loop runs on one core at a time. Sub-parts repeat
 across a frame's hypotheses, so the scorer registers each distinct one once, on a grid sized
-for it alone (:func:`grid_size_px`, from the fixed :data:`GRID_LADDER`: shapes recur from frame
-to frame), and the distinct sub-parts of one grid size together.
+for it alone (:func:`jaxpose.assembly.residuals.grid_size_px`, from the fixed
+:data:`~jaxpose.assembly.residuals.GRID_LADDER`: shapes recur from frame to frame), and the
+distinct sub-parts of one grid size together.
 
 **Coarse to fine (a deviation for speed).** All starts of a problem first run on a 2 x 2
 block-mean image pyramid level (the image weighted by its present pixels, the present weights
 and the template each halved, ``x_coarse = (x - 1/2) / 2``), a quarter of the pixels; the
 :data:`REFINE_STARTS` lowest-cost coarse solutions then continue on the full-resolution residual
-of eq. 7 above, and the best of those is the registration. Measured on 24 keyframes of the
-test world (RGB and depth, 456 (sub-part, segment) problems, 25 rotations): 5.4x faster per
-frame than running all 25 starts at full resolution, with the best SSE lower (by more than
-0.1%) in 48% of the problems, since the coarse level smooths away shallow local minima, and
-higher in 12.5% (the full-resolution winner's basin ranked below the kept ones on the coarse
-level).
+of eq. 7, and the best of those is the registration. The coarse level smooths away shallow
+local minima, but may rank the full-resolution winner's basin below the kept starts; the
+measured trade-off is in ``docs/benchmarks/assembly.md``.
 
 **Parallax (an extension).** Eq. 7's single rigid motion is exact only for faces at one
 height; given the camera's principal point (``principal_point``), multi-level sub-parts are
 registered at full resolution with each height layer moved by its own parallax
-(:mod:`jaxpose.assembly.parallax`) on grids widened for the layer shifts (:func:`grid_size_px`;
-the coarse level keeps the canonical templates on the usual grids).
-On the test world's four-level tower 190-330 mm off the optical axis this ranks the true state
-above the top-brick-one-stud-off states in RGB and depth, which the single rigid motion does not
-(``tests/assembly/test_parallax.py``). The refinement alternates between compositing the
-layers at the current pose into one template and solving eq. 7 with it
-(:data:`PARALLAX_PASSES` passes, :func:`_refine_layered`); the pose it reaches is a minimum of
-the exact layered residual to within 0.3% of its SSE (same test file). On the wider grids,
-registering five tower hypotheses on one segment takes 0.44 s against 0.20 s for eq. 7 alone
-(the exact layered residual in every step took 2.3 s).
+(:mod:`jaxpose.assembly.parallax`) on grids widened for the layer shifts
+(:func:`jaxpose.assembly.residuals.grid_size_px`; the coarse level keeps the canonical templates
+on the usual grids). It ranks the true state of a tall tower far off the optical axis above the
+top-brick-one-stud-off states, which the single rigid motion does not
+(``tests/assembly/test_parallax.py``). The refinement alternates between compositing the layers
+at the current pose into one template and solving eq. 7 with it (:data:`PARALLAX_PASSES`
+passes, :func:`_refine_layered`), reaching a minimum of the exact layered residual (same test
+file) at a fraction of the cost of the layered residual in every step.
 
-**Scores (eq. 2).** With ``sigma^2`` = 1 (RGB) or 100 (depth) (sec. 5.3.1) and ``N`` the
-present pixel-channels of the whole image, a hypothesis whose sub-parts are pasted at their
-registered poses (overlaps and occlusions between sub-parts ignored, sec. 4.1.1) has
-
-    log P(I | p*, s) = -(E_0 - sum_c G_c) / (2 sigma^2) - N/2 log(2 pi sigma^2),
-
-where ``E_0 = sum_present I^2`` is the SSE of the empty scene (all background) and
-``G_c = SSE_c(zero template) - SSE_c(T_c)`` the SSE the template of sub-part ``c`` removes at
-its pose (both over its grid). So hypotheses with any number of sub-parts, the empty state
-included (``G = 0``), are scored on the same pixels. The combined RGB-D score is the sum of the
-two modalities' log-probabilities, each registered separately (sec. 5.3.2).
-
-**Every sub-part is somewhere.** Eq. 2 renders the template of the *whole* state, so each
-sub-part has a pose in the image, and the placements of a hypothesis' sub-parts are chosen
-together (:func:`jaxpose.assembly.placement.best_placement`, the Hungarian assignment of sec.
-5.3.2 without collisions between sub-parts) over a segment classified as blocks (registered
-from its centroid), an *occluder* (a region classified as hands, registered from its centroid,
-the gain capped at 0: a hidden sub-part explains no visible pixel, and pays for the part of its
-template that sticks out onto the table or off the image) or the bare table (``G_c = -sum
-T_c^2``, the template on the empty background). So a state cannot claim a sub-part that the
-frame shows nowhere for free, nor explain a frame's pixels twice: with more sub-parts than
-segments, the extra ones must fit under the hands or pay their whole template energy (the empty
-table is present data). Each distinct sub-part is registered from every segment centroid, and
-from an occluder's only when a placement needs it (the cap bounds it before).
-
-Public API: ``SIGMA2``, ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``PARALLAX_PASSES``,
-``SOLVER_OPTIONS``, ``COARSE_TO_FINE_OPTIONS``, ``template_size_px``, ``GRID_LADDER``,
-``grid_size_px``, ``render_parts``, ``template_offsets``, ``registration_starts``,
-``warp_residuals``, ``layered_residuals``, ``Registration``, ``register``,
-``HypothesisScores``, ``score_hypotheses``.
+Public API: ``NUM_ROTATIONS``, ``REFINE_STARTS``, ``PARALLAX_PASSES``, ``SOLVER_OPTIONS``,
+``COARSE_TO_FINE_OPTIONS``, ``registration_starts``, ``Registration``,
+``register``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -99,47 +52,28 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-from jaxpose._checks import check_array, check_choice, check_int, host_values, is_concrete
-from jaxpose._programs import drop_programs_near_map_limit
+from jaxpose._checks import check_array, check_int, host_values, is_concrete
 from jaxpose._threads import available_cores, map_calls
-from jaxpose.assembly.boxes import BlockBoxes, footprint_centroid_px
 from jaxpose.assembly.parallax import (
     ParallaxLayers,
     check_layers,
-    layer_heights,
-    parallax_margin_px,
     parallax_model,
-    render_layers,
 )
-from jaxpose.assembly.placement import best_placement
-from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
+from jaxpose.assembly.residuals import _sample, layered_residuals, template_offsets, warp_residuals
 from jaxpose.core.lsq import EarlyExit, multistart_least_squares
-from jaxpose.kernels.bilinear import bilinear_sample
-from jaxpose.render.templates import render_template
 
 __all__ = [
-    "SIGMA2",
     "NUM_ROTATIONS",
     "REFINE_STARTS",
     "PARALLAX_PASSES",
     "SOLVER_OPTIONS",
     "COARSE_TO_FINE_OPTIONS",
-    "template_size_px",
-    "GRID_LADDER",
-    "grid_size_px",
-    "render_parts",
-    "template_offsets",
     "registration_starts",
-    "warp_residuals",
-    "layered_residuals",
     "Registration",
     "register",
-    "HypothesisScores",
-    "score_hypotheses",
 ]
 
-SIGMA2: dict[str, float] = {"rgb": 1.0, "depth": 100.0}
-"""Observation variances of eq. 2 (sec. 5.3.1): RGB in [0, 1], depth in mm."""
+
 NUM_ROTATIONS = 25
 """Rotation starts per segment centroid (sec. 5.3.2)."""
 REFINE_STARTS = 4
@@ -159,19 +93,14 @@ SOLVER_OPTIONS: dict[str, Any] = {
 full resolution, ``coarse_to_fine=False``), meant to find scipy ``trf``'s minima from the same
 starts. Tolerances are in the problem's units (px, rad, intensities). The infinite box selects
 core.lsq's own trust-region Levenberg-Marquardt (scipy ``trf``'s radius rules, 3 x 3 normal
-equations, no box active), about 4x faster per frame on CPU than optimistix's
-``LevenbergMarquardt`` here (``benchmarks/assembly/registration.py``). Patience 10: with 5, the
-best start of a problem whose Gauss-Newton steps are short (sharp template edges) stopped on a
-plateau 0.1% above scipy's minimum. Step budget and rule 3: on the benchmark frame the winning
-start of one problem (a wrong hypothesis's template on a segment) creeps along for 80 steps at
-1.5x the best converged cost, then drops below it and converges after about 300 steps (scipy:
-217 evaluations); ``max_steps = 100`` or ``margin = 0.1`` leave that problem 25% above scipy's
-minimum, 300 and 1.0 put every problem within 1e-4 of it. Rule 3 compares with the best start's
-current cost from step 25 on (``wait_for_best=False``): the starts more than twice above it
-stop there instead of when the best start converges, 1.2x faster on the benchmark frame with
-the same costs; from step 10 the creeping start above is still more than twice the running
-best and is lost (1.001 above scipy). ``lanes`` halves the batch as starts finish, so the few
-long runs cost little (the same results)."""
+equations, no box active), faster here than optimistix's ``LevenbergMarquardt``
+(``benchmarks/assembly/registration.py``). Patience 10: a shorter one stops the best start of a
+problem whose Gauss-Newton steps are short (sharp template edges) on a plateau above scipy's
+minimum. The step budget and rule 3's margin let a slow start that creeps along above the best
+converged cost before dropping below it finish; rule 3 compares with the best start's current
+cost from step 25 on (``wait_for_best=False``), so the starts far above it stop early.
+``lanes`` halves the batch as starts finish, so the few long runs cost little (the same
+results). The measurements behind these choices are in ``docs/benchmarks/assembly.md``."""
 COARSE_TO_FINE_OPTIONS: dict[str, Any] = {
     **SOLVER_OPTIONS,
     "max_steps": 100,
@@ -181,94 +110,7 @@ COARSE_TO_FINE_OPTIONS: dict[str, Any] = {
 """Options of both pyramid levels of the coarse-to-fine search (module docstring): a tighter
 budget, since the coarse level ranks the starts and only the best few are refined. One lane
 stage: each stage is another compiled copy of the solver step, and with the short budget the
-narrower ones save no run time. On the benchmark frame (25 rotations) the first call, compiles
-included, took 7.7-8.9 s instead of 20-25 s with the full search's lanes, and the repeated
-call 0.37-0.39 s against 0.34-0.44 s, with the same poses and costs."""
-
-
-def template_size_px(
-    parts: Sequence[BlockBoxes],
-    *,
-    margin_px: int = 4,
-    multiple: int = 8,
-    focal_px: float = FOCAL_PX,
-    camera_height_mm: float = CAMERA_HEIGHT_MM,
-) -> int:
-    """Side ``S`` of a square grid that holds every part's template at any rotation.
-
-    Twice the largest distance of a face corner from its part's footprint centroid, plus
-    ``margin_px`` on each side, rounded up to a multiple of ``multiple`` (fewer distinct shapes,
-    fewer compilations).
-    """
-    if not parts:
-        raise ValueError("parts: expected at least one BlockBoxes")
-    check_int("margin_px", margin_px, minimum=0)
-    check_int("multiple", multiple, minimum=1)
-    radius = 0.0
-    for boxes in parts:
-        centre = np.asarray(
-            footprint_centroid_px(boxes, focal_px=focal_px, camera_height_mm=camera_height_mm)
-        )
-        s = focal_px / (camera_height_mm - np.asarray(boxes.top_mm))
-        reach = np.hypot(*np.asarray(boxes.half_size_mm).T) * s
-        uv = np.asarray(boxes.centre_mm) * np.array([1.0, -1.0]) * s[:, None]
-        dist = np.linalg.norm(uv - centre, axis=1) + reach
-        radius = max(radius, float(np.max(dist[np.asarray(boxes.present)])))
-    size = 2 * (int(np.ceil(radius)) + margin_px) + 1
-    return int(-(-size // multiple) * multiple)
-
-
-GRID_LADDER = (24, 32, 48, 64, 96, 128, 192, 256)
-"""Template grid sides (px) of :func:`grid_size_px`: few sizes, so the scorer's buckets (and
-their compiled shapes) recur from frame to frame."""
-
-
-def grid_size_px(boxes: BlockBoxes, reach_px: float = 0.0) -> int:
-    """The smallest :data:`GRID_LADDER` side that holds ``boxes``' template at any rotation
-    (:func:`template_size_px`), with room for the parallax shifts of its layers when the
-    template origin may lie up to ``reach_px`` from the principal point
-    (:func:`jaxpose.assembly.parallax.parallax_margin_px`; 0: no parallax); beyond the ladder,
-    that size rounded up to a multiple of 64.
-
-    The grid of a sub-part depends on the sub-part (and the camera) alone, so its registration
-    (and every hypothesis score built from it) does not depend on which other hypotheses are
-    scored.
-    """
-    if not isinstance(boxes, BlockBoxes):
-        raise ValueError(f"boxes: expected a BlockBoxes, got {type(boxes).__name__}")
-    size = template_size_px([boxes], margin_px=4 + parallax_margin_px(boxes, reach_px))
-    return next((s for s in GRID_LADDER if s >= size), -(-size // 64) * 64)
-
-
-def render_parts(parts: Sequence[BlockBoxes], size: int, modality: str) -> Float[Array, "T S S C"]:
-    """The canonical templates of ``parts`` on ``size x size`` grids, stacked.
-
-    ``modality`` ``"rgb"`` gives ``C = 3`` colours in [0, 1], ``"depth"`` ``C = 1`` heights in
-    mm (:class:`jaxpose.render.Template`).
-    """
-    check_choice("modality", modality, ("rgb", "depth"))
-    size = check_int("size", size, minimum=1)
-    if not parts:
-        raise ValueError("parts: expected at least one BlockBoxes")
-    out = []
-    for boxes in parts:
-        t = render_template(
-            boxes,
-            (size, size),
-            focal_px=FOCAL_PX,
-            camera_height_mm=CAMERA_HEIGHT_MM,
-            origin_px=footprint_centroid_px(boxes),
-        )
-        out.append(t.rgb if modality == "rgb" else t.depth[..., None])
-    return jnp.stack(out)
-
-
-def template_offsets(size: int) -> Float[Array, "S2 2"]:
-    """``(size * size, 2)`` offsets ``(u, v)`` of the grid's pixels from its centre, row-major."""
-    size = check_int("size", size, minimum=1)
-    c = (size - 1) / 2
-    rows, cols = jnp.mgrid[0:size, 0:size]
-    return jnp.stack([cols.ravel() - c, rows.ravel() - c], -1).astype(float)
+narrower ones save no run time while compiling more."""
 
 
 def registration_starts(
@@ -286,46 +128,6 @@ def registration_starts(
         ],
         -1,
     )
-
-
-def _sample(pose, image, present, offsets):
-    """Image values ``(S2, C)`` and present weights ``(S2,)`` at ``R(theta) u + tau``; outside
-    the image, the bare table (value 0, present: module docstring)."""
-    cos, sin = jnp.cos(pose[0]), jnp.sin(pose[0])
-    x = cos * offsets[:, 0] - sin * offsets[:, 1] + pose[1]
-    y = sin * offsets[:, 0] + cos * offsets[:, 1] + pose[2]
-    coords = jnp.stack([x, y], -1)
-    values, inside = bilinear_sample(image, coords)
-    weight, _ = bilinear_sample(present, coords)
-    return jnp.where(inside[:, None], values, 0.0), jnp.where(inside, weight, 1.0)
-
-
-def warp_residuals(pose: Float[Array, 3], args: tuple) -> Float[Array, " S2C"]:
-    """Residuals of eq. 7 (module docstring), flattened ``(S * S * C,)``.
-
-    Args:
-        pose: ``(theta [rad], tx [px], ty [px])``.
-        args: ``(image (H, W, C), present (H, W) float in [0, 1], template (S*S, C),
-            offsets (S*S, 2))`` (:func:`template_offsets`).
-    """
-    image, present, template, offsets = args
-    values, weight = _sample(pose, image, present, offsets)
-    return (weight[:, None] * (values - template)).ravel()
-
-
-def layered_residuals(pose: Float[Array, 3], args: tuple) -> Float[Array, " S2C"]:
-    """Residuals ``w(x) (I(x) - M(u))`` of eq. 7 with the layered parallax model ``M``
-    (:func:`jaxpose.assembly.parallax.parallax_model`) in place of the template, flattened.
-
-    Args:
-        pose: ``(theta [rad], tx [px], ty [px])``, ``tau`` at the reference height.
-        args: ``(image (H, W, C), present (H, W) float, layers (L, S, S, C + 1),
-            factors (L,), origin (2,), principal_point (2,) (x, y) px, offsets (S*S, 2))``.
-    """
-    image, present, layers, factors, origin, principal, offsets = args
-    values, weight = _sample(pose, image, present, offsets)
-    model = parallax_model(pose, layers, factors, origin, principal, offsets)
-    return (weight[:, None] * (values - model)).ravel()
 
 
 class Registration(NamedTuple):
@@ -375,8 +177,6 @@ def _coarse_level(image, present, templates):
     grids = templates.reshape(templates.shape[0], size, size, -1)
     halved = _halve(grids).reshape(templates.shape[0], -1, templates.shape[2])
     return coarse, weight, halved, template_offsets(size // 2)
-
-
 _TO_COARSE = (np.array([1.0, 0.5, 0.5]), np.array([0.0, -0.25, -0.25]))
 """Pose map ``(scale, shift)`` to the coarse level: ``x_coarse = (x - 1/2) / 2``."""
 
@@ -511,8 +311,6 @@ def _refine_layered(image, present, layer_args, starts, options):
     )
     best = jnp.argmin(sse)
     return poses[best], sse[best], steps
-
-
 MIN_LAYER_CAPACITY = 4
 """Layers of a multi-level sub-part are padded to at least this many (:func:`_layer_capacity`):
 the test world's tallest sub-parts have four levels, so one compiled program per layer grid
@@ -691,251 +489,3 @@ def register(
     flat = templates.reshape(templates.shape[0], -1, dims["C"])
     return _register_all(image, present, flat, offsets, starts, problems, coarse_to_fine,
                          parallax, principal_point, threads)  # fmt: skip
-
-
-class HypothesisScores(NamedTuple):
-    """Scores of a frame's state hypotheses.
-
-    Attributes:
-        log_lik: ``(N_h,)`` log P(I | p*, s) of eq. 2 (module docstring); with
-            ``modality="combined"`` the sum of the RGB and depth values.
-        segments: per hypothesis, where each sub-part was placed: ``k < K`` the segment
-            ``k``, ``K + j`` the occluder ``j``, ``-1`` the bare table.
-        poses: per hypothesis, ``(C_h, 3)`` registered ``(theta, tx, ty)`` of each sub-part
-            (NaN on the bare table); for ``"combined"``, the RGB poses.
-    """
-
-    log_lik: np.ndarray
-    segments: list[np.ndarray]
-    poses: list[np.ndarray]
-
-
-def _part_key(boxes: BlockBoxes) -> tuple:
-    """A hashable key equal for equal sub-parts (every field's dtype, shape and bytes)."""
-    return tuple((a.dtype.str, a.shape, a.tobytes()) for a in map(np.asarray, boxes))
-
-
-PARALLAX_DRIFT_PX = 16.0
-"""How far (px) a registered template origin may end from its segment centroid for the grid
-margin of the parallax shifts (:func:`_reach_px`); beyond it the outer layers may be cut."""
-
-
-def _reach_px(boxes: BlockBoxes, centroids: np.ndarray, principal: np.ndarray) -> float:
-    """A bound on ``|tau - c - R o|`` (:mod:`jaxpose.assembly.parallax`) for registrations
-    started at ``centroids``: the farthest centroid from the principal point, plus
-    :data:`PARALLAX_DRIFT_PX` and the template origin's ``|o|``."""
-    origin = np.asarray(footprint_centroid_px(boxes), np.float64)
-    farthest = float(np.max(np.linalg.norm(np.asarray(centroids) - principal, axis=1)))
-    return farthest + PARALLAX_DRIFT_PX + float(np.linalg.norm(origin))
-
-
-class _DistinctParts:
-    """The distinct sub-parts of a frame's hypotheses, registered on demand from its starts.
-
-    Attributes:
-        gain: ``(D, K)`` gains ``G`` of the ``D`` parts registered from the ``K`` starts (NaN
-            where not registered yet).
-        pose: ``(D, K, 3)`` their registered poses (NaN likewise).
-        done: ``(D, K)`` bool, the pairs registered so far.
-        energy: ``(D,)`` template energies (the sum of squares of each canonical template,
-            :func:`_placements`).
-
-    The parts are grouped by grid size (:func:`grid_size_px`) and rendered once per group;
-    each :meth:`register` is one :func:`register` call per group with pairs to solve. With a
-    ``principal`` point the layers of multi-level parts move with their parallax, on grids
-    wide enough for every start (so a pair's result does not depend on when it is solved).
-    """
-
-    def __init__(self, image, missing, parts, starts, modality, options, principal):
-        self._frame = (image, missing, starts, options)
-        self.gain = np.full((len(parts), len(starts)), np.nan)
-        self.pose = np.full((len(parts), len(starts), 3), np.nan)
-        self.done = np.zeros((len(parts), len(starts)), bool)
-        self._support: dict[int, np.ndarray] = {}  # per part: offsets of its template's pixels
-        self.energy = np.zeros(len(parts))
-        buckets: dict[tuple[int, int], list[int]] = {}
-        for i, boxes in enumerate(parts):
-            size = grid_size_px(boxes)
-            layered = principal is not None and len(layer_heights(boxes)) > 1 and len(starts) > 0
-            wide = grid_size_px(boxes, _reach_px(boxes, starts, principal)) if layered else 0
-            buckets.setdefault((size, wide), []).append(i)
-        self._groups = []
-        for (size, wide), members in sorted(buckets.items()):
-            chosen = [parts[i] for i in members]
-            templates = render_parts(chosen, size, modality)
-            self.energy[members] = np.sum(np.asarray(templates, np.float64) ** 2, axis=(1, 2, 3))
-            camera = {}
-            if wide:
-                camera = {"parallax": render_layers(chosen, wide, modality),
-                          "principal_point": principal}  # fmt: skip
-            self._groups.append((np.array(members), templates, camera))
-            covered = np.asarray(templates).reshape(len(members), size * size, -1).any(-1)
-            offsets = np.asarray(template_offsets(size))
-            for i, row in zip(members, covered, strict=True):
-                self._support[i] = offsets[row]
-        self._shape = np.asarray(image).shape[:2]
-        self._pixels: dict[tuple[int, int], np.ndarray] = {}
-
-    def register(self, wanted: np.ndarray) -> None:
-        """Register the ``(D, K)`` bool ``wanted`` pairs not registered yet."""
-        image, missing, starts, options = self._frame
-        todo = wanted & ~self.done
-        for members, templates, camera in self._groups:
-            pairs = todo[members]
-            if not pairs.any():
-                continue
-            drop_programs_near_map_limit()  # long runs over many shape buckets (jaxpose._programs)
-            reg = register(image, missing, templates, starts, **options, **camera, pairs=pairs)
-            rows, cols = np.nonzero(pairs)
-            gain = np.asarray(reg.sse_zero - reg.sse, np.float64)
-            self.gain[members[rows], cols] = gain[rows, cols]
-            self.pose[members[rows], cols] = np.asarray(reg.pose)[rows, cols]
-        self.done |= todo
-
-    def pixels(self, part: int, start: int) -> np.ndarray:
-        """Sorted unique codes of the image pixels (rounded, off the image included) that the
-        template of ``part`` covers at its registered pose from ``start``."""
-        key = (part, start)
-        if key not in self._pixels:
-            theta, tx, ty = self.pose[part, start]
-            u = self._support[part]
-            x = np.rint(np.cos(theta) * u[:, 0] - np.sin(theta) * u[:, 1] + tx).astype(np.int64)
-            y = np.rint(np.sin(theta) * u[:, 0] + np.cos(theta) * u[:, 1] + ty).astype(np.int64)
-            span = 4 * max(self._shape)  # codes stay distinct well past the image
-            self._pixels[key] = np.unique((y + span) * 3 * span + (x + span))
-        return self._pixels[key]
-
-
-def _score_modality(image, missing, hypotheses, centroids, occluders, modality, options,
-                    principal):  # fmt: skip
-    image, present = _check_image(image, missing)
-    sigma2 = SIGMA2[modality]
-    num = float(np.asarray(present).sum()) * image.shape[2]
-    e0 = float(np.sum(np.asarray(present)[..., None] * np.asarray(image) ** 2))
-    const = -0.5 * num * np.log(2 * np.pi * sigma2)
-    # Sub-parts repeat across states (a lone 2x2 is a sub-part of many): register each once.
-    index: dict[tuple, int] = {}
-    parts: list[BlockBoxes] = []
-    which = []  # per hypothesis: the row in ``parts`` of each sub-part
-    for hyp in hypotheses:
-        rows = []
-        for boxes in hyp:
-            key = _part_key(boxes)
-            if key not in index:
-                index[key] = len(parts)
-                parts.append(boxes)
-            rows.append(index[key])
-        which.append(np.array(rows, int))
-    num_k = len(centroids)
-    starts = np.concatenate([np.asarray(centroids, np.float64).reshape(-1, 2),
-                             np.asarray(occluders, np.float64).reshape(-1, 2)])  # fmt: skip
-    distinct = _DistinctParts(image, missing, parts, starts, modality, options, principal)
-    on_segments = np.zeros(distinct.done.shape, bool)
-    on_segments[:, :num_k] = True
-    distinct.register(on_segments)
-    # each hypothesis' placement search asks for the occluder gains it needs (placement
-    # module); the requests of all searches are registered together, then they resume
-    placed: dict[int, tuple[np.ndarray, float]] = {}
-    searches = {}
-    for h, rows_of in enumerate(which):
-        if len(rows_of):
-            searches[h] = best_placement(
-                lambda rows_of=rows_of: (distinct.gain[rows_of], distinct.done[rows_of]),
-                distinct.energy[rows_of],
-                num_k,
-                lambda c, col, rows_of=rows_of: distinct.pixels(rows_of[c], col),
-            )
-    while searches:
-        wanted = np.zeros(distinct.done.shape, bool)
-        for h, search in list(searches.items()):
-            try:
-                for c, col in next(search):
-                    wanted[which[h][c], col] = True
-            except StopIteration as finished:
-                placed[h] = finished.value
-                del searches[h]
-        distinct.register(wanted)
-    log_lik, segments, poses = [], [], []
-    for h, rows_of in enumerate(which):
-        seg, total = placed.get(h, (np.full(0, -1), 0.0))
-        pose = np.full((len(rows_of), 3), np.nan)
-        on = seg >= 0
-        pose[on] = distinct.pose[rows_of[on], seg[on]]
-        log_lik.append(-(e0 - total) / (2 * sigma2) + const)
-        segments.append(seg)
-        poses.append(pose)
-    return np.array(log_lik), segments, poses
-
-
-def score_hypotheses(
-    hypotheses: Sequence[Sequence[BlockBoxes]],
-    centroids: Float[Array, "K 2"],
-    missing: Any,
-    *,
-    rgb: Any = None,
-    depth: Any = None,
-    modality: str = "rgb",
-    num_rotations: int = NUM_ROTATIONS,
-    coarse_to_fine: bool = True,
-    principal_point: Any = None,
-    occluders: Any = None,
-) -> HypothesisScores:
-    """Score a frame's state hypotheses by registration (sec. 4.2.2) and eq. 2.
-
-    Args:
-        hypotheses: per hypothesis, the :class:`BlockBoxes` of each sub-part (an empty
-            sequence for the empty state).
-        centroids: ``(K, 2)`` centroids ``(x, y)`` px of the segments classified as blocks
-            (``K`` may be 0).
-        missing: ``(H, W)`` bool mask of missing (hand) pixels.
-        rgb: ``(H, W, 3)`` pre-processed colour image in [0, 1] (for ``"rgb"``/``"combined"``).
-        depth: ``(H, W)`` height above the table in mm (for ``"depth"``/``"combined"``).
-        modality: ``"rgb"``, ``"depth"`` or ``"combined"`` (sum of the two log-probabilities).
-        num_rotations: rotation starts per centroid.
-        coarse_to_fine: :func:`register`'s option.
-        principal_point: ``(2,)`` ``(x, y)`` px of the camera: multi-level sub-parts are then
-            registered with the parallax of their layers (:mod:`jaxpose.assembly.parallax`);
-            ``None``: eq. 7's single rigid motion for every sub-part.
-        occluders: ``(J, 2)`` centroids ``(x, y)`` px of the regions classified as hands,
-            where a sub-part may lie hidden (module docstring); ``None``: no such region.
-
-    Returns:
-        A :class:`HypothesisScores`. Each distinct sub-part (equal :class:`BlockBoxes`) is
-        registered once however many hypotheses share it, on the grid of
-        :func:`grid_size_px`; the distinct sub-parts of one grid size are registered in one
-        compiled call per modality.
-
-    Raises:
-        ValueError: naming the argument, for a missing image of the chosen modality, no
-            hypotheses, entries that are not ``BlockBoxes`` or bad images / centroids.
-    """
-    check_choice("modality", modality, ("rgb", "depth", "combined"))
-    if (
-        isinstance(hypotheses, str | bytes)
-        or not isinstance(hypotheses, Sequence)
-        or not (hypotheses)
-    ):
-        raise ValueError("hypotheses: expected a non-empty sequence of sequences of BlockBoxes")
-    for i, hyp in enumerate(hypotheses):
-        if not isinstance(hyp, Sequence) or not all(isinstance(b, BlockBoxes) for b in hyp):
-            raise ValueError(f"hypotheses[{i}]: expected a sequence of BlockBoxes")
-    check_array("centroids", centroids, (None, 2), allow_empty=True)
-    if occluders is None:
-        occluders = np.zeros((0, 2))
-    check_array("occluders", occluders, (None, 2), allow_empty=True)
-    used = ("rgb", "depth") if modality == "combined" else (modality,)
-    images = {"rgb": rgb, "depth": depth}
-    for name in used:
-        if images[name] is None:
-            raise ValueError(f"{name}: required for modality={modality!r}")
-    options = {"num_rotations": num_rotations, "coarse_to_fine": coarse_to_fine}
-    principal = None
-    if principal_point is not None:
-        principal = np.asarray(check_array("principal_point", principal_point, (2,)), np.float64)
-    results = [
-        _score_modality(images[name], missing, hypotheses, centroids, occluders, name, options,
-                        principal)
-        for name in used
-    ]
-    log_lik = sum(r[0] for r in results)
-    return HypothesisScores(log_lik, results[0][1], results[0][2])

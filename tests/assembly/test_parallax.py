@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from jaxpose.assembly import hypothesis_scores as hs
 from jaxpose.assembly import parallax as px
 from jaxpose.assembly import registration as reg
+from jaxpose.assembly import residuals as res
 from jaxpose.assembly.blocks import LIBRARY, block_index
 from jaxpose.assembly.boxes import boxes_from_layout, footprint_centroid_px
 from jaxpose.assembly.rig import RIG_INTRINSICS
@@ -39,8 +41,8 @@ def boxes_of(state):
 def test_layers_composite_to_the_canonical_template(modality):
     boxes = boxes_of(cross_stack())[0]
     assert np.allclose(px.layer_heights(boxes), [76.8, 57.6, 38.4, 19.2], atol=1e-4)
-    size = reg.grid_size_px(boxes)
-    flat = np.asarray(reg.render_parts([boxes], size, modality)[0])
+    size = res.grid_size_px(boxes)
+    flat = np.asarray(res.render_parts([boxes], size, modality)[0])
     layers = px.render_layers([boxes], size, modality, num_layers=6)
     assert layers.layers.shape == (1, 6, size, size, flat.shape[-1] + 1)
     sampled = layers.layers[0].reshape(6, -1, flat.shape[-1] + 1)
@@ -61,17 +63,17 @@ def test_no_shift_on_the_axis_or_for_one_level():
     tower = boxes_of(cross_stack())[0]
     flat_part = boxes_from_layout({0: BlockPlacement(0.0, 0.0, 0.0, 0)})
     for boxes, principal in ((tower, None), (flat_part, np.array([10.0, 100.0]))):
-        size = reg.grid_size_px(boxes)
-        template = reg.render_parts([boxes], size, "rgb")[0].reshape(-1, 3)
+        size = res.grid_size_px(boxes)
+        template = res.render_parts([boxes], size, "rgb")[0].reshape(-1, 3)
         layers = px.render_layers([boxes], size, "rgb")
         rot = np.array([[np.cos(0.4), -np.sin(0.4)], [np.sin(0.4), np.cos(0.4)]])
         if principal is None:  # tau - c - R o = 0
             principal = np.asarray(pose[1:]) - rot @ np.asarray(layers.origin[0])
-        offsets = reg.template_offsets(size)
+        offsets = res.template_offsets(size)
         args = (image, present, layers.layers[0], layers.factors[0], layers.origin[0],
                 jnp.asarray(principal, jnp.float32), offsets)  # fmt: skip
-        ours = reg.layered_residuals(pose, args)
-        plain = reg.warp_residuals(pose, (image, present, template, offsets))
+        ours = res.layered_residuals(pose, args)
+        plain = res.warp_residuals(pose, (image, present, template, offsets))
         np.testing.assert_allclose(ours, plain, atol=1e-4)
 
 
@@ -90,10 +92,10 @@ def test_residual_gradient_matches_finite_differences():
     image = ndimage.gaussian_filter(np.random.default_rng(1).normal(size=(90, 120)), 4.0)
     args = (jnp.asarray(50 * image[..., None], jnp.float32), jnp.ones((90, 120), jnp.float32),
             layers, jnp.array([0.06, -0.02, -0.09]), jnp.array([3.0, -2.0]),
-            jnp.array([20.0, 15.0]), reg.template_offsets(size))  # fmt: skip
+            jnp.array([20.0, 15.0]), res.template_offsets(size))  # fmt: skip
 
     def sse(pose):
-        return jnp.sum(reg.layered_residuals(pose, args) ** 2)
+        return jnp.sum(res.layered_residuals(pose, args) ** 2)
 
     pose = jnp.array([0.7, 70.3, 45.6])
     grad = np.asarray(jax.grad(sse)(pose))
@@ -123,10 +125,10 @@ def test_parallax_keeps_a_tall_tower_off_axis_from_losing_to_a_shifted_top():
     hypotheses = [boxes_of(s) for s in (true, cross_stack((1, 0, 3, 1)), cross_stack((0, 1, 3, 1)))]
     rgb, height, missing, centroids = _frame(true, world.TablePose(150.0, -120.0, 2.0))
     common = {"rgb": rgb, "depth": height, "num_rotations": 8}
-    plain = reg.score_hypotheses(hypotheses, centroids, missing, modality="depth", **common)
+    plain = hs.score_hypotheses(hypotheses, centroids, missing, modality="depth", **common)
     assert np.max(plain.log_lik[1:] - plain.log_lik[0]) > 100.0  # a variant wins without it
     for modality in ("rgb", "depth"):
-        ours = reg.score_hypotheses(
+        ours = hs.score_hypotheses(
             hypotheses, centroids, missing, modality=modality, principal_point=PRINCIPAL, **common
         )
         assert np.all(ours.log_lik[1:] < ours.log_lik[0]), modality
@@ -140,18 +142,18 @@ def test_composite_passes_reach_the_layered_models_minimum(modality):
     boxes = boxes_of(cross_stack())[0]
     rgb, height, missing, centroids = _frame(cross_stack(), world.TablePose(150.0, -120.0, 2.0))
     image = rgb if modality == "rgb" else height
-    size = reg.grid_size_px(boxes, reg._reach_px(boxes, centroids, PRINCIPAL))
+    size = res.grid_size_px(boxes, hs._reach_px(boxes, centroids, PRINCIPAL))
     layers = px.render_layers([boxes], size, modality)
-    templates = reg.render_parts([boxes], reg.grid_size_px(boxes), modality)
+    templates = res.render_parts([boxes], res.grid_size_px(boxes), modality)
     result = reg.register(image, missing, templates, centroids, num_rotations=8,
                           parallax=layers, principal_point=PRINCIPAL)  # fmt: skip
     pose, sse = np.asarray(result.pose[0, 0]), float(result.sse[0, 0])
     image3 = jnp.asarray(image if image.ndim == 3 else image[..., None])
     args = (image3, jnp.asarray(~missing, jnp.float32), *(a[0] for a in layers),
-            jnp.asarray(PRINCIPAL, jnp.float32), reg.template_offsets(size))  # fmt: skip
-    exact = multistart_least_squares(reg.layered_residuals, pose[None], args,
+            jnp.asarray(PRINCIPAL, jnp.float32), res.template_offsets(size))  # fmt: skip
+    exact = multistart_least_squares(res.layered_residuals, pose[None], args,
                                      **reg.COARSE_TO_FINE_OPTIONS)  # fmt: skip
-    assert sse == pytest.approx(float(jnp.sum(reg.layered_residuals(pose, args) ** 2)), rel=1e-5)
+    assert sse == pytest.approx(float(jnp.sum(res.layered_residuals(pose, args) ** 2)), rel=1e-5)
     assert 2 * float(exact.best_cost) > 0.995 * sse
     moved = np.asarray(exact.best_value) - pose
     assert abs(moved[0]) < 0.01 and np.linalg.norm(moved[1:]) < 0.3, moved
@@ -159,8 +161,8 @@ def test_composite_passes_reach_the_layered_models_minimum(modality):
 
 def test_bad_parallax_input():
     boxes = boxes_of(cross_stack())[0]
-    size = reg.grid_size_px(boxes)
-    templates = reg.render_parts([boxes], size, "rgb")
+    size = res.grid_size_px(boxes)
+    templates = res.render_parts([boxes], size, "rgb")
     layers = px.render_layers([boxes], size, "rgb")
     image, missing = np.zeros((60, 80, 3), np.float32), np.zeros((60, 80), bool)
     centroid = np.array([[40.0, 30.0]])

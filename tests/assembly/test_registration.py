@@ -7,8 +7,10 @@ import pytest
 from helpers import warp_residuals_reference
 from scipy.optimize import least_squares, linear_sum_assignment
 
-import jaxpose.assembly.registration as reg
+from jaxpose.assembly import hypothesis_scores as hs
 from jaxpose.assembly import placement
+from jaxpose.assembly import registration as reg
+from jaxpose.assembly import residuals as res
 from jaxpose.assembly.boxes import boxes_from_layout
 from jaxpose.assembly.state import BlockPlacement
 from jaxpose.synth.top_faces import draw_top_faces
@@ -42,8 +44,8 @@ def _frame(pose=TRUE_POSE, seed=0, occluder=False):
 @pytest.fixture(scope="module")
 def templates():
     boxes = boxes_from_layout(PART)
-    size = reg.template_size_px([boxes])
-    return size, reg.render_parts([boxes], size, "rgb")
+    size = res.template_size_px([boxes])
+    return size, res.render_parts([boxes], size, "rgb")
 
 
 def _angle_error_deg(a, b):
@@ -74,7 +76,7 @@ def test_coarse_level_maps_the_pose_and_both_searches_agree(templates):
     def sse(pose):
         args = (image, weight, coarse[0], offsets)
         return float(
-            np.sum(np.asarray(reg.warp_residuals(np.asarray(pose, np.float32), args)) ** 2)
+            np.sum(np.asarray(res.warp_residuals(np.asarray(pose, np.float32), args)) ** 2)
         )
 
     for delta in ([0.05, 0, 0], [0, 0.5, 0], [0, 0, -0.5], [-0.05, -0.5, 0.5]):
@@ -103,7 +105,7 @@ def test_best_cost_is_no_worse_than_scipy_trf_from_the_same_starts(templates):
     rgb, _, missing, centroid = _frame(seed=3)
     ours = reg.register(rgb, missing, t, centroid, num_rotations=R)
     present = (~missing).astype(np.float64)
-    offsets = np.asarray(reg.template_offsets(size), np.float64)
+    offsets = np.asarray(res.template_offsets(size), np.float64)
     flat = np.asarray(t[0], np.float64).reshape(-1, 3)
     starts = np.asarray(reg.registration_starts(centroid, R), np.float64)[0]
     args = (rgb, present, flat, offsets)
@@ -119,7 +121,7 @@ def test_problems_on_threads_equal_one_call(templates, coarse_to_fine):
     field and bit for bit, the single call that solves them one after the other."""
     _, t = templates
     rgb, _, missing, centroid = _frame()
-    both = np.concatenate([np.asarray(t), reg.render_parts([boxes_from_layout(OTHER)],
+    both = np.concatenate([np.asarray(t), res.render_parts([boxes_from_layout(OTHER)],
                                                            t.shape[1], "rgb")])  # fmt: skip
     centroids = np.concatenate([centroid, centroid + [[9.0, -4.0]]])
     kwargs = dict(num_rotations=R, coarse_to_fine=coarse_to_fine)
@@ -138,7 +140,7 @@ def test_chosen_pairs_equal_their_entries_of_every_pair(templates, threads):
     of the all-pairs registration; the others NaN with no steps."""
     _, t = templates
     rgb, _, missing, centroid = _frame()
-    both = np.concatenate([np.asarray(t), reg.render_parts([boxes_from_layout(OTHER)],
+    both = np.concatenate([np.asarray(t), res.render_parts([boxes_from_layout(OTHER)],
                                                            t.shape[1], "rgb")])  # fmt: skip
     centroids = np.concatenate([centroid, centroid + [[9.0, -4.0]], [[20.0, 60.0]]])
     every = reg.register(rgb, missing, both, centroids, num_rotations=R, threads=threads)
@@ -157,9 +159,9 @@ def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
     rgb, depth, missing, centroid = _frame()
     hyps = [[boxes_from_layout(PART)], [boxes_from_layout(OTHER)], []]
     kw = {"rgb": rgb, "depth": depth, "num_rotations": R}
-    both = reg.score_hypotheses(hyps, centroid, missing, modality="combined", **kw)
-    by_rgb = reg.score_hypotheses(hyps, centroid, missing, modality="rgb", **kw)
-    by_depth = reg.score_hypotheses(hyps, centroid, missing, modality="depth", **kw)
+    both = hs.score_hypotheses(hyps, centroid, missing, modality="combined", **kw)
+    by_rgb = hs.score_hypotheses(hyps, centroid, missing, modality="rgb", **kw)
+    by_depth = hs.score_hypotheses(hyps, centroid, missing, modality="depth", **kw)
     np.testing.assert_allclose(both.log_lik, by_rgb.log_lik + by_depth.log_lik)
     assert int(np.argmax(by_rgb.log_lik)) == 0
     assert by_rgb.log_lik[2] < by_rgb.log_lik[0]  # the true template explains the blocks
@@ -169,7 +171,7 @@ def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
     empty = -0.5 * np.sum(rgb**2) - 0.5 * n * np.log(2 * np.pi)
     assert by_rgb.log_lik[2] == pytest.approx(empty, rel=1e-6)
     # no segment at all: every sub-part lies on the bare table and pays its template energy
-    none = reg.score_hypotheses(hyps, np.zeros((0, 2)), missing, modality="rgb", **kw)
+    none = hs.score_hypotheses(hyps, np.zeros((0, 2)), missing, modality="rgb", **kw)
     for h, hyp in enumerate(hyps):
         energy = sum(float(np.sum(np.asarray(_template(b)) ** 2)) for b in hyp)
         assert none.log_lik[h] == pytest.approx(empty - 0.5 * energy, rel=1e-6)
@@ -177,7 +179,7 @@ def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
 
 
 def _template(boxes):
-    return reg.render_parts([boxes], reg.grid_size_px(boxes), "rgb")[0]
+    return res.render_parts([boxes], res.grid_size_px(boxes), "rgb")[0]
 
 
 def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
@@ -187,14 +189,14 @@ def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
     single = boxes_from_layout({1: P(0.0, 0.0, 0.0, 0)})  # a lone green 2x2, not in the frame
     hyps = [[boxes_from_layout(PART)], [boxes_from_layout(PART), single]]
     kw = {"rgb": rgb, "num_rotations": R}
-    shown = reg.score_hypotheses(hyps, centroid, missing, **kw)
+    shown = hs.score_hypotheses(hyps, centroid, missing, **kw)
     energy = float(np.sum(np.asarray(_template(single)) ** 2))
     assert shown.log_lik[1] - shown.log_lik[0] == pytest.approx(-0.5 * energy, rel=1e-6)
     assert shown.segments[1].tolist() == [0, -1] and np.isnan(shown.poses[1][1]).all()
     hand = missing.copy()
     hand[2:34, 66:96] = True  # a hand away from the blocks, larger than the 2x2's top
     occluder = np.array([[80.5, 17.5]])
-    hidden = reg.score_hypotheses(hyps, centroid, hand, occluders=occluder, **kw)
+    hidden = hs.score_hypotheses(hyps, centroid, hand, occluders=occluder, **kw)
     assert hidden.segments[1].tolist() == [0, 1]
     gap = hidden.log_lik[1] - hidden.log_lik[0]
     assert -1e-3 * energy <= gap <= 0.0
@@ -241,12 +243,12 @@ def test_lazy_occluders_score_as_registering_every_sub_part_at_every_occluder(mo
         solved.append(int(np.sum(pairs)))
         return register(*args, pairs=pairs, **kwargs)
 
-    monkeypatch.setattr(reg, "register", counting)
-    scores = reg.score_hypotheses(hyps, centroids, hand, rgb=rgb, num_rotations=R,
+    monkeypatch.setattr(hs, "register", counting)  # as score_hypotheses calls it
+    scores = hs.score_hypotheses(hyps, centroids, hand, rgb=rgb, num_rotations=R,
                                   occluders=occluders)  # fmt: skip
     monkeypatch.undo()
     starts = np.concatenate([centroids, occluders])
-    distinct = {reg._part_key(b): b for hyp in hyps for b in hyp}
+    distinct = {hs._part_key(b): b for hyp in hyps for b in hyp}
     every = {}  # per distinct sub-part: its gains from every start and its template energy
     for key, b in distinct.items():
         r = reg.register(rgb, hand, _template(b)[None], starts, num_rotations=R)
@@ -258,7 +260,7 @@ def test_lazy_occluders_score_as_registering_every_sub_part_at_every_occluder(mo
     for h, hyp in enumerate(hyps):
         total = free = 0.0
         if hyp:
-            keys = [reg._part_key(b) for b in hyp]
+            keys = [hs._part_key(b) for b in hyp]
             total = free = -np.inf
             for choice in itertools.product(range(-1, len(starts)), repeat=len(hyp)):
                 on = [(i, c) for i, c in enumerate(choice) if c >= 0]
@@ -291,13 +293,13 @@ def test_two_sub_parts_cannot_explain_the_same_blocks():
     centroids = np.concatenate([centroid, centroid + [[5.0, 3.0]]])
     twin = {5: P(0.0, 0.0, 0.0, 0), 3: P(16.0, 0.0, 19.2, 0)}  # green 2x4, yellow 2x2 on it
     hyps = [[boxes_from_layout(PART)], [boxes_from_layout(PART), boxes_from_layout(twin)]]
-    scores = reg.score_hypotheses(hyps, centroids, missing, depth=depth, modality="depth",
+    scores = hs.score_hypotheses(hyps, centroids, missing, depth=depth, modality="depth",
                                   num_rotations=R)  # fmt: skip
     twin_boxes = boxes_from_layout(twin)
-    template = reg.render_parts([twin_boxes], reg.grid_size_px(twin_boxes), "depth")
+    template = res.render_parts([twin_boxes], res.grid_size_px(twin_boxes), "depth")
     energy = float(np.sum(np.asarray(template, np.float64) ** 2))
     gap = scores.log_lik[1] - scores.log_lik[0]
-    assert gap == pytest.approx(-energy / (2 * reg.SIGMA2["depth"]), rel=1e-3)
+    assert gap == pytest.approx(-energy / (2 * hs.SIGMA2["depth"]), rel=1e-3)
     assert sorted(scores.segments[1].tolist())[0] == -1
 
 def test_a_template_off_the_image_pays_as_on_the_bare_table():
@@ -321,7 +323,7 @@ def test_a_sub_part_cannot_hide_off_the_image_beside_a_hand():
     hyps = [[boxes_from_layout(PART)], [boxes_from_layout(PART), single]]
     hand = missing.copy()
     hand[0:4, 60:96] = True  # a hand reaching in from the top edge, 4 rows deep
-    scores = reg.score_hypotheses(hyps, centroid, hand, occluders=np.array([[78.0, 1.5]]),
+    scores = hs.score_hypotheses(hyps, centroid, hand, occluders=np.array([[78.0, 1.5]]),
                                   rgb=rgb, num_rotations=R)  # fmt: skip
     energy = float(np.sum(np.asarray(_template(single), np.float64) ** 2))
     gap = scores.log_lik[1] - scores.log_lik[0]
@@ -337,8 +339,8 @@ def test_scorer_equals_registering_each_hypothesis_on_its_own():
     wide = {4: P(0.0, 0.0, 0.0, 0), 5: P(32.0, 0.0, 0.0, 0)}  # two 2x4s: a larger grid
     layouts = [[PART], [OTHER], [PART, single], [], [single], [wide, PART], [PART]]
     hyps = [[boxes_from_layout(p) for p in hyp] for hyp in layouts]
-    assert len({reg.grid_size_px(b) for hyp in hyps for b in hyp}) == 3
-    scores = reg.score_hypotheses(hyps, centroids, missing, rgb=rgb, num_rotations=R)
+    assert len({res.grid_size_px(b) for hyp in hyps for b in hyp}) == 3
+    scores = hs.score_hypotheses(hyps, centroids, missing, rgb=rgb, num_rotations=R)
     n = rgb.size
     e0 = np.sum(rgb**2)
     for h, hyp in enumerate(hyps):
@@ -348,7 +350,7 @@ def test_scorer_equals_registering_each_hypothesis_on_its_own():
                 reg.register(
                     rgb,
                     missing,
-                    reg.render_parts([b], reg.grid_size_px(b), "rgb"),
+                    res.render_parts([b], res.grid_size_px(b), "rgb"),
                     centroids,
                     num_rotations=R,
                 )
@@ -400,13 +402,13 @@ def test_bad_input_is_rejected(templates):
         with pytest.raises(ValueError, match="threads: expected"):
             reg.register(rgb, missing, t, centroid, threads=threads)
     with pytest.raises(ValueError, match="depth"):
-        reg.score_hypotheses(
+        hs.score_hypotheses(
             [[boxes_from_layout(PART)]], centroid, missing, rgb=rgb, modality="combined"
         )
     with pytest.raises(ValueError, match="hypotheses"):
-        reg.score_hypotheses([["not boxes"]], centroid, missing, rgb=rgb)
+        hs.score_hypotheses([["not boxes"]], centroid, missing, rgb=rgb)
     with pytest.raises(ValueError, match="occluders"):
-        reg.score_hypotheses([[boxes_from_layout(PART)]], centroid, missing, rgb=rgb,
+        hs.score_hypotheses([[boxes_from_layout(PART)]], centroid, missing, rgb=rgb,
                              occluders=np.zeros((2, 3)))  # fmt: skip
     with pytest.raises(ValueError, match="cost"):
         placement.assign(np.array([[1.0, np.inf]]))

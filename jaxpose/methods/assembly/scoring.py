@@ -3,7 +3,7 @@
 Each parsed frame is pre-processed (:mod:`jaxpose.methods.assembly.preprocess`), then every
 state of the model's space is registered to it (all sub-parts of all hypotheses from all
 proposal centroids, Hungarian assignment of sub-parts to segments, hands regions or the bare
-table; :func:`jaxpose.assembly.registration.score_hypotheses`) and scored by eq. 2: one row of
+table; :func:`jaxpose.assembly.hypothesis_scores.score_hypotheses`) and scored by eq. 2: one row of
 the ``(T, S)`` log-likelihood matrix log P(I_t, p*_t | s). ``frames="keyframes"`` scores the
 paper's evaluation frames (one per state, secs. 5.1.1, 6.1), ``frames=None`` every frame.
 
@@ -25,7 +25,7 @@ from jaxtyping import Bool, Float, Int
 from jaxpose._checks import (
     check_choice,
 )
-from jaxpose.assembly.registration import score_hypotheses
+from jaxpose.assembly.hypothesis_scores import score_hypotheses
 from jaxpose.assembly.state_space import TransitionModel
 from jaxpose.core.hmm import max_sum
 from jaxpose.io.block_video import BlockVideoFolder
