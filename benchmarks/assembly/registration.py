@@ -37,10 +37,10 @@ from tqdm import tqdm
 from benchmarks._timing import best_time, ratio
 from jaxpose._threads import available_cores
 from jaxpose.assembly.boxes import boxes_from_layout
+from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.assembly.registration import register as jaxpose_register
 from jaxpose.assembly.registration import registration_starts
 from jaxpose.assembly.residuals import render_parts, template_offsets, template_size_px
-from jaxpose.assembly.state import BlockPlacement
 from jaxpose.synth.top_faces import draw_top_faces
 
 SHAPE = (240, 320)

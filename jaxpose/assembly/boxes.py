@@ -29,8 +29,8 @@ from jaxtyping import Array, Bool, Float
 
 from jaxpose._checks import check_array, check_int, check_positive, host_values
 from jaxpose.assembly.blocks import LIBRARY, BlockType, check_library
+from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
-from jaxpose.assembly.state import BlockPlacement
 
 __all__ = ["BlockBoxes", "boxes_from_layout", "footprint_centroid_px"]
 

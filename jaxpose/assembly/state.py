@@ -1,20 +1,12 @@
-"""Assembly states as graphs with SE(3) edge labels, and the connect / disconnect actions.
+"""Assembly states as graphs with SE(3) edge labels (paper 003 sec. 3.1).
 
 Paper 003 sec. 3.1 represents the state of an assembly as a graph: vertices are blocks, a
 directed edge joins two physically adjacent blocks and carries ``l_e in SE(3)``, the pose of one
 block in the frame of the other; the connected components are the sub-parts. Sec. 3.2 defines
-two actions, ``connect(state, a, b, pose)`` and ``disconnect(state, a, b)``. This module makes
-those definitions exact for DUPLO bricks (``jaxpose.assembly.blocks``).
-
-**Edge labels live on the stud lattice.** Bricks only join by pressing one onto the studs of
-another, so the pose of block b in the frame of block a (block frames: origin at the centre of
-the bottom face, x along the long side, z up, mm) is an :class:`EdgeLabel` ``(dx, dy, turns,
-level)``: b's centre is ``(16 dx, 16 dy)`` mm from a's, b is turned by ``turns`` quarter turns
-about z, and ``level = +1`` means b sits on top of a (translation ``z = +19.2`` mm), the only
-physical DUPLO connection. ``level = -1`` is the same relation written the other way (a on top
-of b): ``label.inverse()`` is the label of the edge b -> a. ``to_se3`` / ``from_se3`` convert to
-and from :class:`jaxpose.core.geometry.SE3` (from_se3 rounds to the lattice and refuses poses
-that are not near it).
+two actions, ``connect(state, a, b, pose)`` and ``disconnect(state, a, b)``
+(:mod:`jaxpose.assembly.actions`). This module makes the state exact for DUPLO bricks
+(``jaxpose.assembly.blocks``), with edge labels on the stud lattice
+(:mod:`jaxpose.assembly.lattice`).
 
 **Edges are derived, never chosen.** A state's edge set is *always* every pair of blocks whose
 studs engage (one directly on top of the other with overlapping footprints), directed from the
@@ -39,288 +31,41 @@ every assembly process starts there; a sub-part has at least two blocks. A block
 connected to anything is back in the pile: connecting two loose blocks creates a sub-part, and a
 disconnect that leaves a single block drops that block from the state.
 
-**Labels refer to the current canonical frames.** ``connect(state, a, b, label)`` reads
-``label`` in the frames of :func:`layout` ``(state)``; after an action the frames of a sub-part
-may change (a new root, a flipped symmetric root). :func:`placement_label` computes the label
-that places b as some target assembly has it, and :func:`sub_part_motion` the change of frame of
-a sub-part between two states.
-
-Public API:
-    EdgeLabel, BlockPlacement, AssemblyState, EMPTY,
-    connect, disconnect, components, layout, edges_with_poses, state_to_json, state_from_json,
-    engaging_labels, placement_label, sub_part_motion.
+Public API: ``AssemblyState``, ``EMPTY``, ``components``, ``layout``, ``edges_with_poses``,
+``state_to_json``, ``state_from_json``.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
-from typing import Any, NamedTuple
-
-import numpy as np
+from typing import Any
 
 from jaxpose._checks import check_int
 from jaxpose.assembly.blocks import (
-    BRICK_HEIGHT_MM,
     LIBRARY,
-    STUD_PITCH_MM,
     BlockType,
     check_library,
 )
-from jaxpose.core.geometry import SE3
+from jaxpose.assembly.lattice import (
+    _IDENTITY,
+    BlockPlacement,
+    EdgeLabel,
+    Pose,
+    _compose,
+    _inverse,
+    _overlap,
+    _reduce,
+)
 
 __all__ = [
-    "EdgeLabel",
-    "BlockPlacement",
     "AssemblyState",
     "EMPTY",
-    "connect",
-    "disconnect",
     "components",
     "layout",
     "edges_with_poses",
     "state_to_json",
     "state_from_json",
-    "engaging_labels",
-    "placement_label",
-    "sub_part_motion",
 ]
-
-# ----------------------------------------------------------------------------- lattice algebra
-# A lattice pose (x, y, level, turns) is the rigid motion "turn by `turns` quarter turns about z,
-# then translate by (16 x, 16 y, 19.2 level) mm". Block poses in a sub-part frame, edge labels and
-# changes of frame are all such motions; they compose like SE(3) elements.
-
-Pose = tuple[int, int, int, int]
-_IDENTITY: Pose = (0, 0, 0, 0)
-
-
-def _rotate(turns: int, x: int, y: int) -> tuple[int, int]:
-    """(x, y) turned by ``turns`` quarter turns counter-clockwise about z."""
-    turns %= 4
-    if turns == 0:
-        return x, y
-    if turns == 1:
-        return -y, x
-    if turns == 2:
-        return -x, -y
-    return y, -x
-
-
-def _compose(p: Pose, q: Pose) -> Pose:
-    """The motion ``p o q`` (q first): the pose q given in the frame p, expressed outside p."""
-    rx, ry = _rotate(p[3], q[0], q[1])
-    return (p[0] + rx, p[1] + ry, p[2] + q[2], (p[3] + q[3]) % 4)
-
-
-def _inverse(p: Pose) -> Pose:
-    x, y = _rotate(-p[3], -p[0], -p[1])
-    return (x, y, -p[2], -p[3] % 4)
-
-
-def _reduce(p: Pose, block: BlockType) -> Pose:
-    """The same physical placement with the turn count reduced by the block's symmetry."""
-    return (p[0], p[1], p[2], p[3] % block.turn_period)
-
-
-def _half_extents(block: BlockType, turns: int) -> tuple[int, int]:
-    """Half the footprint, in studs, along the sub-part's x and y for a block turned so."""
-    nx, ny = block.studs
-    return (nx // 2, ny // 2) if turns % 2 == 0 else (ny // 2, nx // 2)
-
-
-def _overlap(p: Pose, bp: BlockType, q: Pose, bq: BlockType) -> bool:
-    """True when the footprints of the two placed blocks share at least one stud cell."""
-    hpx, hpy = _half_extents(bp, p[3])
-    hqx, hqy = _half_extents(bq, q[3])
-    return abs(p[0] - q[0]) < hpx + hqx and abs(p[1] - q[1]) < hpy + hqy
-
-
-def _quat_z(turns: int) -> list[float]:
-    """The unit quaternion (w, x, y, z) of ``turns`` quarter turns about z."""
-    half = turns * math.pi / 4
-    return [math.cos(half), 0.0, 0.0, math.sin(half)]
-
-
-def _lattice_se3(translation_mm: tuple[float, float, float], turns: int) -> SE3:
-    return SE3(np.array(_quat_z(turns) + list(translation_mm), dtype=np.float32))
-
-
-# ----------------------------------------------------------------------------- labels, placements
-
-
-@dataclass(frozen=True, order=True)
-class EdgeLabel:
-    """The pose of block b in the frame of block a, on the stud lattice (paper 003 sec. 3.1).
-
-    Attributes:
-        dx, dy: offset of b's centre from a's, in studs (16 mm) along a's x and y axes.
-        turns: quarter turns (0..3) of b's frame about a's z axis, counter-clockwise.
-        level: +1 when b sits on top of a (z offset +19.2 mm; the DUPLO connection), -1 when a
-            sits on top of b (the same relation written from the upper block).
-
-    Raises:
-        ValueError: naming the field, on non-integers, ``turns`` outside 0..3 or ``level`` not
-            +1 / -1.
-    """
-
-    dx: int
-    dy: int
-    turns: int = 0
-    level: int = 1
-
-    def __post_init__(self) -> None:
-        for name in ("dx", "dy", "turns", "level"):
-            object.__setattr__(self, name, check_int(name, getattr(self, name)))
-        if not 0 <= self.turns <= 3:
-            raise ValueError(f"turns: expected a quarter-turn count in 0..3, got {self.turns}")
-        if self.level not in (1, -1):
-            raise ValueError(f"level: expected +1 (b on top of a) or -1, got {self.level}")
-
-    @property
-    def pose(self) -> Pose:
-        """The lattice pose ``(dx, dy, level, turns)``."""
-        return (self.dx, self.dy, self.level, self.turns)
-
-    @property
-    def translation_mm(self) -> tuple[float, float, float]:
-        """The translation ``(16 dx, 16 dy, 19.2 level)`` in mm."""
-        return (self.dx * STUD_PITCH_MM, self.dy * STUD_PITCH_MM, self.level * BRICK_HEIGHT_MM)
-
-    def inverse(self) -> EdgeLabel:
-        """The label of the reversed edge (the pose of a in the frame of b)."""
-        x, y, level, turns = _inverse(self.pose)
-        return EdgeLabel(x, y, turns, level)
-
-    def to_se3(self) -> SE3:
-        """The relative pose as an ``SE3`` (mm): rotation ``Rz(turns * 90 deg)``, translation."""
-        return _lattice_se3(self.translation_mm, self.turns)
-
-    @classmethod
-    def from_se3(cls, pose: SE3, *, atol_mm: float = 1.0, atol_rad: float = 0.02) -> EdgeLabel:
-        """Round a relative pose (mm) to the stud lattice.
-
-        Args:
-            pose: a single (unbatched) ``SE3`` with concrete values.
-            atol_mm: largest accepted distance of the translation from the lattice, mm.
-            atol_rad: largest accepted rotation angle between the pose and the nearest quarter
-                turn about z, radians.
-
-        Raises:
-            ValueError: if ``pose`` is not a single SE3, is off the lattice beyond the
-                tolerances (the message gives the distance), or is not one level up or down.
-        """
-        if not isinstance(pose, SE3) or pose.wxyz_xyz.shape != (7,):
-            raise ValueError(f"pose: expected a single SE3, got {type(pose).__name__}")
-        rot = np.asarray(pose.rotation_matrix(), dtype=np.float64)
-        t = np.asarray(pose.translation(), dtype=np.float64)
-        turns = round(math.atan2(rot[1, 0], rot[0, 0]) / (math.pi / 2)) % 4
-        nearest = np.asarray(_lattice_se3((0.0, 0.0, 0.0), turns).rotation_matrix(), np.float64)
-        cos_err = np.clip((np.trace(nearest.T @ rot) - 1.0) / 2.0, -1.0, 1.0)
-        angle = float(np.arccos(cos_err))
-        if angle > atol_rad:
-            raise ValueError(
-                f"pose: rotation is {angle:.4f} rad from the nearest quarter turn about z "
-                f"(tolerance {atol_rad})"
-            )
-        unit = np.array([STUD_PITCH_MM, STUD_PITCH_MM, BRICK_HEIGHT_MM])
-        steps = np.round(t / unit)
-        off = float(np.max(np.abs(t - steps * unit)))
-        if off > atol_mm:
-            raise ValueError(
-                f"pose: translation {t.tolist()} mm is {off:.3f} mm off the stud lattice "
-                f"(tolerance {atol_mm})"
-            )
-        dx, dy, level = (int(s) for s in steps)
-        if level not in (1, -1):
-            raise ValueError(f"pose: expected one brick height up or down, got {level} levels")
-        return cls(dx, dy, turns, level)
-
-    def to_json(self) -> dict[str, Any]:
-        """JSON-ready dict: the lattice fields and the SE(3) pose (translation mm, quaternion)."""
-        return {
-            "dx_studs": self.dx,
-            "dy_studs": self.dy,
-            "quarter_turns": self.turns,
-            "level": self.level,
-            "translation_mm": list(self.translation_mm),
-            "rotation_wxyz": _quat_z(self.turns),
-        }
-
-    @classmethod
-    def from_json(cls, data: Any, where: str = "label") -> EdgeLabel:
-        """Read :meth:`to_json` output; the SE(3) fields, when present, must agree with it.
-
-        Raises:
-            ValueError: ``"<where>.<field>: ..."`` on a missing or bad field.
-        """
-        if not isinstance(data, Mapping):
-            raise ValueError(f"{where}: expected an object, got {type(data).__name__}")
-        fields = ("dx_studs", "dy_studs", "quarter_turns", "level")
-        missing = [f for f in fields if f not in data]
-        if missing:
-            raise ValueError(f"{where}: missing field(s) {missing}")
-        try:
-            label = cls(*(data[f] for f in fields))
-        except ValueError as err:
-            raise ValueError(f"{where}.{err}") from None
-        derived = label.to_json()
-        for name in ("translation_mm", "rotation_wxyz"):
-            if name in data:
-                given = np.asarray(data[name], dtype=object)
-                ok = given.shape == (len(derived[name]),) and all(
-                    isinstance(v, int | float) and abs(v - w) <= 1e-3
-                    for v, w in zip(given, derived[name], strict=True)
-                )
-                if not ok:
-                    raise ValueError(
-                        f"{where}.{name}: expected {derived[name]} (from the lattice fields), "
-                        f"got {data[name]!r}"
-                    )
-        return label
-
-
-class BlockPlacement(NamedTuple):
-    """The pose of a block in the frame of its sub-part (paper 003 sec. 4.1.1 renders these).
-
-    Attributes:
-        x_mm, y_mm: the block centre, mm (multiples of 16).
-        z_mm: the height of its bottom face above the sub-part's lowest level, mm (multiples
-            of 19.2).
-        quarter_turns: turns of the block frame about z, counter-clockwise (reduced by the
-            block's symmetry: 0 for 2x2, 0 or 1 for 2x4 bricks).
-    """
-
-    x_mm: float
-    y_mm: float
-    z_mm: float
-    quarter_turns: int
-
-    @classmethod
-    def on_lattice(cls, x: int, y: int, level: int, turns: int) -> BlockPlacement:
-        """The placement ``(16 x, 16 y, 19.2 level)`` mm turned by ``turns`` quarter turns."""
-        return cls(x * STUD_PITCH_MM, y * STUD_PITCH_MM, level * BRICK_HEIGHT_MM, turns % 4)
-
-    def to_se3(self) -> SE3:
-        """The block-to-sub-part transform as an ``SE3`` (mm)."""
-        return _lattice_se3((self.x_mm, self.y_mm, self.z_mm), self.quarter_turns)
-
-    def lattice(self, where: str = "placement", atol_mm: float = 0.5) -> Pose:
-        """The lattice pose ``(x, y, level, turns)``; ``ValueError`` naming ``where`` if off it."""
-        values = (self.x_mm, self.y_mm, self.z_mm)
-        if not all(isinstance(v, int | float | np.number) and math.isfinite(v) for v in values):
-            raise ValueError(f"{where}: expected finite numbers in mm, got {tuple(self)}")
-        units = (STUD_PITCH_MM, STUD_PITCH_MM, BRICK_HEIGHT_MM)
-        steps = [round(v / u) for v, u in zip(values, units, strict=True)]
-        if any(abs(v - s * u) > atol_mm for v, s, u in zip(values, steps, units, strict=True)):
-            raise ValueError(
-                f"{where}: {values} mm is not on the stud lattice (16 mm steps in x, y; "
-                f"19.2 mm in z)"
-            )
-        turns = check_int(f"{where}.quarter_turns", self.quarter_turns)
-        return (steps[0], steps[1], steps[2], turns % 4)
-
 
 # ----------------------------------------------------------------------------- sub-part geometry
 
@@ -631,82 +376,6 @@ def _check_state(state: Any) -> AssemblyState:
     return state
 
 
-# ----------------------------------------------------------------------------- actions
-
-
-def connect(state: AssemblyState, a: int, b: int, label: EdgeLabel) -> AssemblyState:
-    """Put block b (with its sub-part, if any) onto block a at ``label`` (paper 003 sec. 3.2).
-
-    ``label`` is the pose of b in a's frame of :func:`layout` ``(state)`` (level +1: b on top;
-    -1: b underneath). If b belongs to a sub-part, that whole sub-part moves rigidly, so the
-    action may join two sub-parts; if a (or b) is loose, it joins as a new block. Every pair of
-    blocks whose studs engage afterwards becomes an edge.
-
-    Raises:
-        ValueError: an unknown block, ``a == b``, a and b already in the same sub-part, a
-            non-EdgeLabel ``label``, footprints that do not overlap at ``label`` (the studs do
-            not engage), or a collision (the message names the two blocks).
-    """
-    state = _check_state(state)
-    library = state.library
-    a = _check_block("a", a, library)
-    b = _check_block("b", b, library)
-    if a == b:
-        raise ValueError(f"b: cannot connect block {a} to itself")
-    if not isinstance(label, EdgeLabel):
-        raise ValueError(f"label: expected an EdgeLabel, got {type(label).__name__}")
-    where_a, where_b = state._where.get(a), state._where.get(b)
-    if where_a is not None and where_b is not None and where_a[0] == where_b[0]:
-        raise ValueError(f"b: blocks {a} and {b} are already in the same sub-part")
-    if not _overlap(_IDENTITY, library[a], label.pose, library[b]):
-        raise ValueError(
-            f"label: at {label} the footprints of blocks {a} and {b} do not overlap "
-            "(studs do not engage)"
-        )
-    group_a = state._part_poses(a) or {a: _IDENTITY}
-    group_b = state._part_poses(b) or {b: _IDENTITY}
-    motion = _compose(_compose(group_a[a], label.pose), _inverse(group_b[b]))
-    merged = dict(group_a)
-    merged.update({x: _compose(motion, p) for x, p in group_b.items()})
-    clash = _collision(merged, library)
-    if clash is not None:
-        raise ValueError(f"label: blocks {clash[0]} and {clash[1]} would occupy the same volume")
-    drop = [w[0] for w in (where_a, where_b) if w is not None]
-    return state._derive(drop, [merged])
-
-
-def disconnect(state: AssemblyState, a: int, b: int) -> AssemblyState:
-    """Pull block b, and everything attached to it, off block a (paper 003 sec. 3.2).
-
-    a and b must be engaged directly. Their sub-part splits into the side of a and the side of
-    b (each keeps its internal layout; in the world, the side of a stays and the side of b is
-    lifted away). A side of a single block is dropped from the state (a loose block).
-
-    Raises:
-        ValueError: an unknown block, blocks that are not directly connected, or blocks that
-            are also joined through other blocks (pulling b off a would break other joints).
-    """
-    state = _check_state(state)
-    library = state.library
-    a = _check_block("a", a, library)
-    b = _check_block("b", b, library)
-    where_a, where_b = state._where.get(a), state._where.get(b)
-    poses = state._part_poses(a)
-    if where_a is None or where_b is None or where_a[0] != where_b[0]:
-        raise ValueError(f"b: blocks {a} and {b} are not connected")
-    pairs = _contact_pairs(poses, library)
-    if (a, b) not in pairs and (b, a) not in pairs:
-        raise ValueError(f"b: blocks {a} and {b} are in one sub-part but not directly connected")
-    rest = [p for p in pairs if set(p) != {a, b}]
-    groups = _connected_groups(poses, rest)
-    if len(groups) == 1:
-        raise ValueError(
-            f"b: blocks {a} and {b} are also joined through other blocks; "
-            "disconnecting them would not separate the sub-part"
-        )
-    return state._derive([where_a[0]], [{x: poses[x] for x in g} for g in groups])
-
-
 # ----------------------------------------------------------------------------- views and I/O
 
 
@@ -784,96 +453,3 @@ def state_from_json(
         return AssemblyState.from_edges(edges, library)
     except ValueError as err:
         raise ValueError(f"{source}.{err}") from None
-
-
-# ----------------------------------------------------------------------------- placement helpers
-
-
-def engaging_labels(lower: BlockType, upper: BlockType) -> tuple[EdgeLabel, ...]:
-    """All physically distinct placements of ``upper`` on top of ``lower`` (level +1), sorted.
-
-    Distinct in ``lower``'s frame: turns run over ``range(upper.turn_period)``; offsets over
-    every position where the footprints share at least one stud.
-    """
-    for name, block in (("lower", lower), ("upper", upper)):
-        if not isinstance(block, BlockType):
-            raise ValueError(f"{name}: expected a BlockType, got {type(block).__name__}")
-    labels = []
-    for turns in range(upper.turn_period):
-        lx, ly = _half_extents(lower, 0)
-        ux, uy = _half_extents(upper, turns)
-        for dx in range(-(lx + ux) + 1, lx + ux):
-            for dy in range(-(ly + uy) + 1, ly + uy):
-                labels.append(EdgeLabel(dx, dy, turns, 1))
-    return tuple(sorted(labels))
-
-
-def _motion_into(state: AssemblyState, target: AssemblyState, block: int) -> Pose:
-    """The lattice motion from the frame of block's sub-part in ``state`` to target's frame."""
-    ours, theirs = state._part_poses(block), target._part_poses(block)
-    if ours is None:
-        raise ValueError(f"block: block {block} is loose in state")
-    if theirs is None or not set(ours) <= set(theirs):
-        raise ValueError(
-            f"target: the sub-part of block {block} in state is not part of one sub-part of target"
-        )
-    library = state.library
-    for j in range(0, 4, library[block].turn_period):
-        motion = _compose(_compose(theirs[block], (0, 0, 0, j)), _inverse(ours[block]))
-        if all(_reduce(_compose(motion, p), library[x]) == theirs[x] for x, p in ours.items()):
-            return motion
-    raise ValueError(
-        f"target: the sub-part of block {block} is laid out differently in state and in target"
-    )
-
-
-def _check_pair(state: Any, target: Any) -> tuple[AssemblyState, AssemblyState]:
-    state = _check_state(state)
-    if not isinstance(target, AssemblyState):
-        raise ValueError(f"target: expected an AssemblyState, got {type(target).__name__}")
-    if target.library != state.library:
-        raise ValueError("target: expected a state over the same block library as state")
-    return state, target
-
-
-def sub_part_motion(state: AssemblyState, target: AssemblyState, block: int) -> BlockPlacement:
-    """The frame of block's sub-part in ``state``, as a pose in the frame of its sub-part in
-    ``target`` (which must contain it with the same layout), e.g. across an action.
-
-    Raises:
-        ValueError: if block is loose in ``state`` or its sub-part does not appear in ``target``.
-    """
-    state, target = _check_pair(state, target)
-    block = _check_block("block", block, state.library)
-    return BlockPlacement.on_lattice(*_motion_into(state, target, block))
-
-
-def placement_label(state: AssemblyState, target: AssemblyState, a: int, b: int) -> EdgeLabel:
-    """The label for :func:`connect` ``(state, a, b, label)`` that places b as in ``target``.
-
-    ``target`` must contain the sub-parts of a and b in ``state`` (with the same layouts) and
-    have b directly on top of or underneath a. Building any target block by block with these
-    labels reproduces it whatever the order (``state_space.build_actions``).
-
-    Raises:
-        ValueError: if a and b are not engaged in one sub-part of ``target``, or the sub-part of
-            a or b in ``state`` is not laid out as in ``target``.
-    """
-    state, target = _check_pair(state, target)
-    library = state.library
-    a = _check_block("a", a, library)
-    b = _check_block("b", b, library)
-    theirs = target._part_poses(a)
-    if theirs is None or b not in theirs:
-        raise ValueError(f"b: blocks {a} and {b} are not in one sub-part of target")
-    if not {(a, b), (b, a)} & set(_contact_pairs(theirs, library)):
-        raise ValueError(f"b: blocks {a} and {b} are not engaged in target")
-    poses = {}
-    for block in (a, b):
-        if block in state._where:
-            motion = _motion_into(state, target, block)
-            poses[block] = _compose(motion, state._part_poses(block)[block])
-        else:
-            poses[block] = theirs[block]
-    x, y, level, turns = _compose(_inverse(poses[a]), poses[b])
-    return EdgeLabel(x, y, turns, level)

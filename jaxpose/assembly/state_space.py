@@ -22,15 +22,10 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxpose._checks import check_choice
+from jaxpose.assembly.actions import connect, placement_label
 from jaxpose.assembly.blocks import LIBRARY, BlockType, block_index, check_library
-from jaxpose.assembly.state import (
-    AssemblyState,
-    BlockPlacement,
-    EdgeLabel,
-    connect,
-    layout,
-    placement_label,
-)
+from jaxpose.assembly.lattice import BlockPlacement, EdgeLabel
+from jaxpose.assembly.state import AssemblyState, layout
 from jaxpose.core.hmm import SMOOTHINGS, estimate_transitions
 
 __all__ = [

@@ -51,26 +51,22 @@ import trimesh
 
 from jaxpose._atomic import check_new_folder, staged_folder
 from jaxpose._checks import check_choice, check_int, check_rng
+from jaxpose.assembly.actions import (
+    connect,
+    disconnect,
+    engaging_labels,
+    placement_label,
+    sub_part_motion,
+)
 from jaxpose.assembly.blocks import (
     BRICK_HEIGHT_MM,
     STUD_DIAMETER_MM,
     STUD_HEIGHT_MM,
     BlockType,
 )
+from jaxpose.assembly.lattice import BlockPlacement, EdgeLabel
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FPS, RIG_INTRINSICS
-from jaxpose.assembly.state import (
-    AssemblyState,
-    BlockPlacement,
-    EdgeLabel,
-    components,
-    connect,
-    disconnect,
-    engaging_labels,
-    layout,
-    placement_label,
-    state_to_json,
-    sub_part_motion,
-)
+from jaxpose.assembly.state import AssemblyState, components, layout, state_to_json
 from jaxpose.assembly.state_space import TARGET_MODELS, TargetModel, build_actions
 from jaxpose.core.geometry import PerspectiveCamera
 from jaxpose.io.block_video import write_block_video

@@ -12,8 +12,9 @@ from jaxpose.assembly import registration as reg
 from jaxpose.assembly import residuals as res
 from jaxpose.assembly.blocks import LIBRARY, block_index
 from jaxpose.assembly.boxes import boxes_from_layout, footprint_centroid_px
+from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.assembly.rig import RIG_INTRINSICS
-from jaxpose.assembly.state import AssemblyState, BlockPlacement, layout
+from jaxpose.assembly.state import AssemblyState, layout
 from jaxpose.core.lsq import multistart_least_squares
 from jaxpose.synth import blocks as world
 

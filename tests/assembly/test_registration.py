@@ -12,7 +12,7 @@ from jaxpose.assembly import placement
 from jaxpose.assembly import registration as reg
 from jaxpose.assembly import residuals as res
 from jaxpose.assembly.boxes import boxes_from_layout
-from jaxpose.assembly.state import BlockPlacement
+from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.synth.top_faces import draw_top_faces
 
 P = BlockPlacement

@@ -14,22 +14,23 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from jaxpose.assembly.actions import (
+    connect,
+    disconnect,
+    engaging_labels,
+    placement_label,
+    sub_part_motion,
+)
 from jaxpose.assembly.blocks import BRICK_HEIGHT_MM, LIBRARY, block_index
+from jaxpose.assembly.lattice import BlockPlacement, EdgeLabel
 from jaxpose.assembly.state import (
     EMPTY,
     AssemblyState,
-    BlockPlacement,
-    EdgeLabel,
     components,
-    connect,
-    disconnect,
     edges_with_poses,
-    engaging_labels,
     layout,
-    placement_label,
     state_from_json,
     state_to_json,
-    sub_part_motion,
 )
 from jaxpose.assembly.state_space import TARGET_MODELS, build_actions
 from jaxpose.core.geometry import SE3

@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
+from jaxpose.assembly.actions import connect, disconnect
 from jaxpose.assembly.blocks import LIBRARY
-from jaxpose.assembly.state import EMPTY, AssemblyState, EdgeLabel, connect, disconnect
+from jaxpose.assembly.lattice import EdgeLabel
+from jaxpose.assembly.state import EMPTY, AssemblyState
 from jaxpose.assembly.state_space import (
     TARGET_MODELS,
     StateSpace,

@@ -10,14 +10,10 @@ import math
 import numpy as np
 import pytest
 
+from jaxpose.assembly.actions import connect, engaging_labels
 from jaxpose.assembly.blocks import LIBRARY
-from jaxpose.assembly.state import (
-    EMPTY,
-    AssemblyState,
-    EdgeLabel,
-    connect,
-    engaging_labels,
-)
+from jaxpose.assembly.lattice import EdgeLabel
+from jaxpose.assembly.state import EMPTY, AssemblyState
 from jaxpose.assembly.state_space import TARGET_MODELS, build_actions
 from jaxpose.eval.assembly_metrics import (
     LEVELS,

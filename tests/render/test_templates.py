@@ -7,8 +7,8 @@ import pytest
 
 from jaxpose.assembly.blocks import LIBRARY
 from jaxpose.assembly.boxes import BlockBoxes, boxes_from_layout, footprint_centroid_px
+from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
-from jaxpose.assembly.state import BlockPlacement
 from jaxpose.render import render_template
 
 P = BlockPlacement

@@ -3,16 +3,11 @@
 import numpy as np
 import pytest
 
+from jaxpose.assembly.actions import connect, disconnect
 from jaxpose.assembly.blocks import BRICK_HEIGHT_MM, LIBRARY, STUD_HEIGHT_MM
+from jaxpose.assembly.lattice import BlockPlacement, EdgeLabel
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, RIG_INTRINSICS
-from jaxpose.assembly.state import (
-    AssemblyState,
-    BlockPlacement,
-    EdgeLabel,
-    connect,
-    disconnect,
-    layout,
-)
+from jaxpose.assembly.state import AssemblyState, layout
 from jaxpose.synth import blocks as B
 
 FAST = B.VideoConfig(hold_frames=(6, 7), reach_frames=2)

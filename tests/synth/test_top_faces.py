@@ -6,8 +6,8 @@ from scipy import ndimage
 
 from jaxpose.assembly.blocks import LIBRARY
 from jaxpose.assembly.boxes import boxes_from_layout, footprint_centroid_px
+from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
-from jaxpose.assembly.state import BlockPlacement
 from jaxpose.render import render_template
 from jaxpose.synth.top_faces import draw_top_faces
 
