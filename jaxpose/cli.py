@@ -123,9 +123,10 @@ def _synth_blocks(args: argparse.Namespace) -> int:
 
 def _assembly_demo_folders(root) -> tuple[list, object]:
     """Two training videos and one test video from the test world (short holds)."""
+    from jaxpose.synth import block_scripts as scripts
     from jaxpose.synth import blocks
 
-    config = blocks.VideoConfig(hold_frames=(4, 4), reach_frames=1)
+    config = scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1)
     train = [blocks.save_video(blocks.build_video(t, "controlled", s, config=config),
                                root / f"train_{i}")
              for i, (t, s) in enumerate((("tower", 1), ("pyramid", 2)))]  # fmt: skip

@@ -57,6 +57,8 @@ from jaxpose.assembly.rig import CAMERA_HEIGHT_MM
 from jaxpose.assembly.state import edges_with_poses
 from jaxpose.eval.assembly_metrics import macro_average, video_metrics
 from jaxpose.methods import assembly as parser
+from jaxpose.synth import block_scene as scene
+from jaxpose.synth import block_scripts as scripts
 from jaxpose.synth import blocks
 from jaxpose.io.block_video import read_block_video
 from jaxpose.vision.pixel_classifier import BLOCKS, HANDS, classify_pixels
@@ -83,8 +85,8 @@ TEST_CHILD = [("tower", "child", 7)]
 # Short holds keep the videos small (as `jaxpose assembly --demo` does); the child videos keep
 # the CHILD preset's mistakes, hands, blur and depth holes.
 CONFIGS = {
-    "controlled": blocks.VideoConfig(hold_frames=(4, 4), reach_frames=1),
-    "child": dataclasses.replace(blocks.CHILD, hold_frames=(4, 5), reach_frames=1),
+    "controlled": scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1),
+    "child": dataclasses.replace(scripts.CHILD, hold_frames=(4, 5), reach_frames=1),
 }
 plt.rcParams.update({"figure.dpi": 60, "savefig.dpi": 60, "font.size": 9})
 print("configuration:", "quick" if QUICK else "full", f"({ROTATIONS} rotations)")"""
@@ -106,7 +108,7 @@ empty state, sec. 4.2.1), the transition model (empirical counts with the empty-
 smoothing of sec. 5.3.2) and the blocks/hands pixel classifier of sec. 5.2.2 (minibatch k-means,
 M = 32 components, on the proxy set: the hand-free keyframes and the frames with hands). As the
 paper trains its transitions on more annotated sequences than it has keyframes for (sec. 6.1.2),
-further ground-truth state sequences come from `blocks.state_sequence` (the script of a video
+further ground-truth state sequences come from `scripts.state_sequence` (the script of a video
 without rendering it); the child's-play ones bring wrong placements and removals into the
 space. Every state of the space is registered to every parsed frame, so the space's size sets
 the cost of scoring: this walkthrough keeps to the tower model."""
@@ -134,7 +136,7 @@ for target, kind, seed in TRAIN + TEST_CONTROLLED + TEST_CHILD:
 
 start = time.perf_counter()
 settings = parser.ParserSettings(num_rotations=ROTATIONS)
-sequences = [blocks.state_sequence(t, k, s, config=CONFIGS[k]) for t, k, s in SEQUENCES]
+sequences = [scripts.state_sequence(t, k, s, config=CONFIGS[k]) for t, k, s in SEQUENCES]
 model = parser.AssemblyModel.train(
     [folders["_".join(map(str, spec))] for spec in TRAIN],
     jax.random.key(0),
@@ -173,7 +175,7 @@ code(
     """child_name = "_".join(map(str, TEST_CHILD[0]))
 child, child_folder = videos[child_name], folders[child_name]
 # the frame showing the most block pixels among those with a hand of 1000 pixels or more in view
-hand_pixels = (child.labels == blocks.HAND).sum(axis=(1, 2))
+hand_pixels = (child.labels == scene.HAND).sum(axis=(1, 2))
 block_pixels = (child.labels >= 0).sum(axis=(1, 2))
 frame = int(np.argmax(np.where(hand_pixels >= 1000, block_pixels, -1)))
 rgb, depth, K = child_folder.rgb(frame), child_folder.depth_mm(frame), child_folder.intrinsics.K
@@ -218,7 +220,7 @@ for ax in axes.flat:
     ax.axis("off")
 fig.tight_layout()
 
-on_table = truth_labels == blocks.TABLE
+on_table = truth_labels == scene.TABLE
 print(
     f"plane: normal {np.round(fit.plane.normal, 4)}, camera {float(fit.plane.offset):.1f} mm "
     f"above it (rig: {CAMERA_HEIGHT_MM:.0f} mm), inlier RMS {fit.rms_mm:.2f} mm, "
@@ -229,7 +231,7 @@ print(
 )
 for label, name, truth in [
     (BLOCKS, "blocks", truth_labels >= 0),
-    (HANDS, "hands", truth_labels == blocks.HAND),
+    (HANDS, "hands", truth_labels == scene.HAND),
 ]:
     inside = truth & foreground
     print(

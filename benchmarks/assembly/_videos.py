@@ -15,8 +15,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from jaxpose.synth import blocks
 from jaxpose.io.block_video import read_block_video
+from jaxpose.synth import block_scripts as scripts
+from jaxpose.synth import blocks
 
 
 def cache_root() -> Path:
@@ -31,7 +32,7 @@ def video_set(kind: str, n_videos: int, seed: int, *, quick: bool = False) -> li
     ``quick`` films every state for a shorter time (the same scripts of actions, fewer frames),
     so that ``--quick`` writes its sets in about a minute.
     """
-    preset = blocks.CONTROLLED if kind == "controlled" else blocks.CHILD
+    preset = scripts.CONTROLLED if kind == "controlled" else scripts.CHILD
     config = None
     name = f"{kind}-n{n_videos}-seed{seed}"
     if quick:

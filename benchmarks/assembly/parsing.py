@@ -87,7 +87,7 @@ from jaxpose.methods.assembly import (
     decode,
     select_depth_weight,
 )
-from jaxpose.synth.blocks import state_sequence, video_plan
+from jaxpose.synth.block_scripts import state_sequence, video_plan
 
 CONTROLLED_SEED, CHILD_SEED = 0, 1
 FULL = {"controlled": 30, "child": 72, "child_sequences": 145, "num_rotations": 25}

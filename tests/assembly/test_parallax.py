@@ -16,7 +16,7 @@ from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.assembly.rig import RIG_INTRINSICS
 from jaxpose.assembly.state import AssemblyState, layout
 from jaxpose.core.lsq import multistart_least_squares
-from jaxpose.synth import blocks as world
+from jaxpose.synth import block_scene as scene
 
 P = BlockPlacement.on_lattice
 PRINCIPAL = np.array([RIG_INTRINSICS.cx, RIG_INTRINSICS.cy])
@@ -110,7 +110,7 @@ def test_residual_gradient_matches_finite_differences():
 def _frame(state, pose):
     """The test world's mesh render of ``state`` at ``pose`` (true perspective), pre-processed
     ideally: blocks by their labels, colour in [0, 1], height above the table in mm."""
-    frame = world.render_state(state, [pose])
+    frame = scene.render_state(state, [pose])
     blocks = frame.labels >= 0
     rgb = np.where(blocks[..., None], frame.rgb / 255.0, 0.0).astype(np.float32)
     height = np.where(blocks, 606.0 - np.nan_to_num(frame.depth_mm), 0.0).astype(np.float32)
@@ -124,7 +124,7 @@ def test_parallax_keeps_a_tall_tower_off_axis_from_losing_to_a_shifted_top():
     layer by its parallax ranks the true state first in both modalities."""
     true = cross_stack()
     hypotheses = [boxes_of(s) for s in (true, cross_stack((1, 0, 3, 1)), cross_stack((0, 1, 3, 1)))]
-    rgb, height, missing, centroids = _frame(true, world.TablePose(150.0, -120.0, 2.0))
+    rgb, height, missing, centroids = _frame(true, scene.TablePose(150.0, -120.0, 2.0))
     common = {"rgb": rgb, "depth": height, "num_rotations": 8}
     plain = hs.score_hypotheses(hypotheses, centroids, missing, modality="depth", **common)
     assert np.max(plain.log_lik[1:] - plain.log_lik[0]) > 100.0  # a variant wins without it
@@ -141,7 +141,7 @@ def test_composite_passes_reach_the_layered_models_minimum(modality):
     (reg.PARALLAX_PASSES passes): its pose is a minimum of the exact layered residual, which
     a Levenberg-Marquardt run on that residual from there barely improves or moves."""
     boxes = boxes_of(cross_stack())[0]
-    rgb, height, missing, centroids = _frame(cross_stack(), world.TablePose(150.0, -120.0, 2.0))
+    rgb, height, missing, centroids = _frame(cross_stack(), scene.TablePose(150.0, -120.0, 2.0))
     image = rgb if modality == "rgb" else height
     size = res.grid_size_px(boxes, hs._reach_px(boxes, centroids, PRINCIPAL))
     layers = px.render_layers([boxes], size, modality)

@@ -318,9 +318,10 @@ def test_bad_per_video():
 def test_annotated_states_are_the_written_videos_states(tmp_path):
     from jaxpose.eval.assembly_metrics import annotated_states
     from jaxpose.io.block_video import read_block_video
+    from jaxpose.synth import block_scripts as scripts
     from jaxpose.synth import blocks
 
-    config = blocks.VideoConfig(hold_frames=(4, 4), reach_frames=1)
+    config = scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1)
     video = blocks.build_video("pyramid", "controlled", 2, config=config)
     folder = read_block_video(blocks.save_video(video, tmp_path / "v"))
     frames = [*video.keyframes.tolist(), 0]

@@ -9,6 +9,7 @@ import pytest
 from jaxpose.assembly.blocks import LIBRARY
 from jaxpose.assembly.rig import RIG_INTRINSICS
 from jaxpose.io import block_video as io
+from jaxpose.synth import block_scripts as scripts
 from jaxpose.synth import blocks as B
 
 
@@ -48,7 +49,7 @@ def test_round_trip(tmp_path):
 
 
 def test_saved_video_ground_truth_states(tmp_path):
-    config = B.VideoConfig(hold_frames=(4, 4), reach_frames=1)
+    config = scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1)
     video = B.build_video("pyramid", "controlled", 2, config=config)
     folder = io.read_block_video(B.save_video(video, tmp_path / "v"))
     assert folder.n_frames == len(video.frame_states)
@@ -121,7 +122,7 @@ def test_nothing_half_written(tmp_path, monkeypatch):
 
 
 def test_write_block_videos_index(tmp_path):
-    config = B.VideoConfig(hold_frames=(4, 4), reach_frames=1)
+    config = scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1)
     out = B.write_block_videos(tmp_path / "set", "controlled", 2, seed=4, config=config)
     index = json.loads((out / "index.json").read_text())
     assert [v["dir"] for v in index["videos"]] == ["video_000", "video_001"]
@@ -135,7 +136,8 @@ def test_cli_synth_blocks(tmp_path, capsys, monkeypatch):
     """The command's plumbing (the full-length presets are exercised by the benchmark)."""
     from jaxpose import cli
 
-    monkeypatch.setattr(B, "CONTROLLED", B.VideoConfig(hold_frames=(4, 4), reach_frames=1))
+    short = scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1)
+    monkeypatch.setattr(scripts, "CONTROLLED", short)
     out = tmp_path / "videos"
     assert cli.main(["synth", "blocks", "--kind", "controlled", "--videos", "1", "--seed", "2",
                      "--out", str(out), "--quiet"]) == 0  # fmt: skip

@@ -10,7 +10,8 @@ import pytest
 from jaxpose.assembly.state import edges_with_poses, layout
 from jaxpose.io.block_video import read_block_video
 from jaxpose.methods import assembly as ap
-from jaxpose.synth.blocks import VideoConfig, build_video, save_video
+from jaxpose.synth.block_scripts import VideoConfig
+from jaxpose.synth.blocks import build_video, save_video
 
 # The demo's settings, in its xdist group: one worker compiles the registration programs of them
 # all (tests/conftest.py).

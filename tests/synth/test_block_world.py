@@ -8,10 +8,15 @@ from jaxpose.assembly.blocks import BRICK_HEIGHT_MM, LIBRARY, STUD_HEIGHT_MM
 from jaxpose.assembly.lattice import BlockPlacement, EdgeLabel
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, RIG_INTRINSICS
 from jaxpose.assembly.state import AssemblyState, layout
+from jaxpose.assembly.state_space import TARGET_MODELS
+from jaxpose.synth import block_scene as scene
+from jaxpose.synth import block_scripts as scripts
 from jaxpose.synth import blocks as B
 
-FAST = B.VideoConfig(hold_frames=(6, 7), reach_frames=2)
-FAST_CHILD = B.VideoConfig(**{**B.CHILD.__dict__, "hold_frames": (6, 8), "reach_frames": 2})
+FAST = scripts.VideoConfig(hold_frames=(6, 7), reach_frames=2)
+FAST_CHILD = scripts.VideoConfig(
+    **{**scripts.CHILD.__dict__, "hold_frames": (6, 8), "reach_frames": 2}
+)
 
 
 def _state(*blocks):
@@ -39,7 +44,7 @@ def child():
 def test_depth_matches_analytic_heights():
     # a 2x4 (id 4) on the table, a 2x2 (id 0) on top at +1 stud in x
     state = _state((4, (0, 0, 0, 0)), (0, (1, 0, 1, 0)))
-    frame = B.render_state(state, [B.TablePose(0.0, 0.0, 0.0)])
+    frame = scene.render_state(state, [scene.TablePose(0.0, 0.0, 0.0)])
     place = layout(state)[0]
     assert place[4][:3] == (0.0, 0.0, 0.0)  # the root sits at the sub-part origin
     ux = place[0].x_mm  # +-16 mm: the canonical frame may be the half-turned one
@@ -71,7 +76,7 @@ def test_depth_matches_analytic_heights():
     face2 = gap & (np.abs(x2 - ux) < 14.0) & (np.abs(y2) < 14.0)
     np.testing.assert_allclose(frame.depth_mm[face2], top2, atol=0.5)
     # the table far from the blocks
-    table = frame.labels == B.TABLE
+    table = frame.labels == scene.TABLE
     np.testing.assert_allclose(frame.depth_mm[table], CAMERA_HEIGHT_MM, atol=0.5)
 
 
@@ -80,7 +85,7 @@ def test_footprint_and_position_follow_the_projection(yaw):
     # two 2x4 bricks stacked exactly: the top one hides the lower one from above
     state = _state((4, (0, 0, 0, 0)), (5, (0, 0, 1, 0)))
     x0, y0 = 10.0, 20.0
-    frame = B.render_state(state, [B.TablePose(x0, y0, yaw)])
+    frame = scene.render_state(state, [scene.TablePose(x0, y0, yaw)])
     depth = CAMERA_HEIGHT_MM - 2 * BRICK_HEIGHT_MM
     length, width, _ = LIBRARY[5].size_mm
     ex, ey = (length, width) if yaw == 0 else (width, length)
@@ -93,15 +98,17 @@ def test_footprint_and_position_follow_the_projection(yaw):
     # centroid at the projected centre (x right, table y up the image)
     assert abs(cols.mean() - (k.cx + k.fx * x0 / depth)) < 0.6
     assert abs(rows.mean() - (k.cy - k.fy * y0 / depth)) < 0.6
-    assert set(np.unique(frame.labels)) == {B.TABLE, 5}
+    assert set(np.unique(frame.labels)) == {scene.TABLE, 5}
 
 
 def test_hands_are_labelled_and_effects_apply():
     state = _state((4, (0, 0, 0, 0)), (5, (0, 0, 1, 0)))
-    hand = B.HandPose((0.0, 0.0), 120.0, -np.pi / 2)
-    effects = B.SensorEffects(pixel_sigma=3.0, depth_noise=True, hole_fraction=0.05)
-    frame = B.render_state(state, [B.TablePose(0, 0, 0)], hands=[hand], effects=effects, rng=1)
-    hand_px = frame.labels == B.HAND
+    hand = scene.HandPose((0.0, 0.0), 120.0, -np.pi / 2)
+    effects = scene.SensorEffects(pixel_sigma=3.0, depth_noise=True, hole_fraction=0.05)
+    frame = scene.render_state(
+        state, [scene.TablePose(0, 0, 0)], hands=[hand], effects=effects, rng=1
+    )
+    hand_px = frame.labels == scene.HAND
     assert hand_px.sum() > 500
     assert np.nanmax(frame.depth_mm[hand_px]) < CAMERA_HEIGHT_MM - 80  # hovering above
     assert 0.02 < np.isnan(frame.depth_mm).mean() < 0.08
@@ -112,17 +119,17 @@ def test_hands_are_labelled_and_effects_apply():
 def test_bad_arguments():
     state = _state((4, (0, 0, 0, 0)), (5, (0, 0, 1, 0)))
     with pytest.raises(ValueError, match="placements"):
-        B.render_state(state, [])
+        scene.render_state(state, [])
     with pytest.raises(ValueError, match="placements\\[0\\]"):
-        B.render_state(state, [(0.0, np.nan, 0.0)])
+        scene.render_state(state, [(0.0, np.nan, 0.0)])
     with pytest.raises(ValueError, match="rng"):
-        B.render_state(state, [(0, 0, 0)], effects=B.SensorEffects(pixel_sigma=1.0))
+        scene.render_state(state, [(0, 0, 0)], effects=scene.SensorEffects(pixel_sigma=1.0))
     with pytest.raises(ValueError, match="kind"):
         B.build_video("tower", "adult")
     with pytest.raises(ValueError, match="target"):
         B.build_video("castle")
     with pytest.raises(ValueError, match="hold_frames"):
-        B.VideoConfig(hold_frames=(4, 4), reach_frames=2)
+        scripts.VideoConfig(hold_frames=(4, 4), reach_frames=2)
 
 
 def _replay(video):
@@ -144,15 +151,15 @@ def test_controlled_video_ground_truth(controlled):
     v = controlled
     assert v.rgb.shape[1:] == (240, 320, 3) and v.rgb.dtype == np.uint8
     _replay(v)
-    assert v.states[-1] == B.TARGET_MODELS[0].state
+    assert v.states[-1] == TARGET_MODELS[0].state
     assert len(v.keyframes) == len(v.states)
     for k, f in enumerate(v.keyframes):
         assert v.frame_states[f] == k
         assert v.occlusion[f] == 0.0  # controlled: unobstructed keyframes
-        seen = set(np.unique(v.labels[f])) - {B.TABLE}
+        seen = set(np.unique(v.labels[f])) - {scene.TABLE}
         assert seen and seen <= set(v.states[k].blocks) or v.states[k].is_empty()
-    assert (v.labels == B.HAND).any()  # hands appear around actions ...
-    assert not (v.labels[v.keyframes] == B.HAND).any()  # ... never in keyframes
+    assert (v.labels == scene.HAND).any()  # hands appear around actions ...
+    assert not (v.labels[v.keyframes] == scene.HAND).any()  # ... never in keyframes
     # sub-parts move smoothly: the visible centroid moves < 3 px between frames of a state
     f = np.flatnonzero(v.frame_states == 2)
     cents = [np.argwhere(v.labels[i] >= 0).mean(0) for i in f if not (v.labels[i] == -2).any()]
@@ -178,11 +185,12 @@ def test_determinism(controlled):
 def test_state_sequence_is_the_video_ground_truth(child):
     # the script-only sequence equals the rendered video's states, for the same arguments
     seed = child.meta["seed"]
-    assert B.state_sequence(child.meta["target"], "child", seed, config=FAST_CHILD) == child.states
-    target, video_seed = B.video_plan(7, seed=1)
-    assert target == B.TARGET_MODELS[1]
-    assert B.video_plan(7, seed=1) == (target, video_seed) != B.video_plan(7, seed=2)
+    states = scripts.state_sequence(child.meta["target"], "child", seed, config=FAST_CHILD)
+    assert states == child.states
+    target, video_seed = scripts.video_plan(7, seed=1)
+    assert target == TARGET_MODELS[1]
+    assert scripts.video_plan(7, seed=1) == (target, video_seed) != scripts.video_plan(7, seed=2)
     with pytest.raises(ValueError, match="kind"):
-        B.state_sequence("tower", "adult")
+        scripts.state_sequence("tower", "adult")
     with pytest.raises(ValueError, match="index"):
-        B.video_plan(-1)
+        scripts.video_plan(-1)
