@@ -627,7 +627,7 @@ fig.tight_layout()"""
 
 md(
     """The command line writes the same scene (same seed, size and frames) as a scene folder in
-the on-disk format of `jaxpose.synth.scene_io`, which `jaxpose pose`, `track` and `multiview`
+the on-disk format of `jaxpose.io.people_scene`, which `jaxpose pose`, `track` and `multiview`
 read:"""
 )
 

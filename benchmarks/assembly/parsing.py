@@ -30,7 +30,7 @@ Protocol (sec. 6.1):
   the held-out video reaches is in no fold's space, so those keyframes cannot be right at the
   state level.
 
-Combined RGB-D (``jaxpose.methods.assembly_fusion``): ``combined_sum`` is the paper's sum of the
+Combined RGB-D (``jaxpose.methods.assembly.fusion``): ``combined_sum`` is the paper's sum of the
 RGB and depth log-likelihoods (sec. 5.3.2), ``combined`` the sum with the depth term weighted by
 ``w`` from ``DEPTH_WEIGHTS``, chosen on training videos only (``fusion``):
 
@@ -78,9 +78,16 @@ from jaxpose.eval.assembly_metrics import (
     macro_average,
     video_metrics,
 )
-from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
-from jaxpose.methods.assembly_parser import AssemblyModel, ParserSettings, VideoScores, decode
-from jaxpose.synth.blocks import state_sequence, video_plan
+from jaxpose.methods.assembly import (
+    DEPTH_WEIGHTS,
+    AssemblyModel,
+    ParserSettings,
+    VideoScores,
+    combine,
+    decode,
+    select_depth_weight,
+)
+from jaxpose.synth.block_scripts import state_sequence, video_plan
 
 CONTROLLED_SEED, CHILD_SEED = 0, 1
 FULL = {"controlled": 30, "child": 72, "child_sequences": 145, "num_rotations": 25}
@@ -384,7 +391,7 @@ if __name__ == "__main__":
     import json
     from pathlib import Path
 
-    from benchmarks.__main__ import write_json_atomic
+    from jaxpose._atomic import write_json_atomic
 
     cli = argparse.ArgumentParser(description="Tables 1-2 and Fig. 8 of paper 003 alone.")
     cli.add_argument("--quick", action="store_true")
@@ -414,4 +421,4 @@ if __name__ == "__main__":
               parallax=options.parallax)  # fmt: skip
     print(json.dumps(out, indent=2))
     if options.json:
-        write_json_atomic(Path(options.json), out)
+        write_json_atomic(Path(options.json), out, sort_keys=True)

@@ -22,15 +22,10 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxpose._checks import check_choice
+from jaxpose.assembly.actions import connect, placement_label
 from jaxpose.assembly.blocks import LIBRARY, BlockType, block_index, check_library
-from jaxpose.assembly.state import (
-    AssemblyState,
-    BlockPlacement,
-    EdgeLabel,
-    connect,
-    layout,
-    placement_label,
-)
+from jaxpose.assembly.lattice import BlockPlacement, EdgeLabel
+from jaxpose.assembly.state import AssemblyState, layout
 from jaxpose.core.hmm_transitions import SMOOTHINGS, estimate_transitions
 
 __all__ = [
@@ -130,7 +125,7 @@ class TransitionModel(NamedTuple):
         log_initial: ``(S,)`` log p(s_1): 0 at the empty state (index 0), ``-inf`` elsewhere;
             every assembly starts empty (sec. 4.2.1).
         log_transition: ``(S, S)`` log p(s_t = j | s_{t-1} = i) at ``[i, j]`` from the
-            (smoothed) counts of ``jaxpose.core.hmm_transitions.estimate_transitions``.
+            (smoothed) counts of ``jaxpose.core.hmm.estimate_transitions``.
         transition_counts: ``(S, S)`` the smoothed counts behind ``log_transition``.
     """
 

@@ -10,14 +10,10 @@ import math
 import numpy as np
 import pytest
 
+from jaxpose.assembly.actions import connect, engaging_labels
 from jaxpose.assembly.blocks import LIBRARY
-from jaxpose.assembly.state import (
-    EMPTY,
-    AssemblyState,
-    EdgeLabel,
-    connect,
-    engaging_labels,
-)
+from jaxpose.assembly.lattice import EdgeLabel
+from jaxpose.assembly.state import EMPTY, AssemblyState
 from jaxpose.assembly.state_space import TARGET_MODELS, build_actions
 from jaxpose.eval.assembly_metrics import (
     LEVELS,
@@ -321,10 +317,11 @@ def test_bad_per_video():
 
 def test_annotated_states_are_the_written_videos_states(tmp_path):
     from jaxpose.eval.assembly_metrics import annotated_states
+    from jaxpose.io.block_video import read_block_video
+    from jaxpose.synth import block_scripts as scripts
     from jaxpose.synth import blocks
-    from jaxpose.synth.block_video_io import read_block_video
 
-    config = blocks.VideoConfig(hold_frames=(4, 4), reach_frames=1)
+    config = scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1)
     video = blocks.build_video("pyramid", "controlled", 2, config=config)
     folder = read_block_video(blocks.save_video(video, tmp_path / "v"))
     frames = [*video.keyframes.tolist(), 0]
@@ -337,7 +334,7 @@ def test_annotated_states_are_the_written_videos_states(tmp_path):
 
 
 def _unannotated(tmp_path):
-    from jaxpose.synth.block_video_io import write_block_video
+    from jaxpose.io.block_video import write_block_video
 
     rgb = np.zeros((1, 240, 320, 3), np.uint8)
     return write_block_video(tmp_path / "bare", rgb=rgb, depth_mm=np.full((1, 240, 320), 500.0))
