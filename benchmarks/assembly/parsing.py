@@ -54,15 +54,18 @@ any decode at any G. Each video's scores are cached as soon as they are computed
 (``_scores.py``), so an interrupted run resumes where it stopped (``register_s_per_keyframe``
 is from the timings stored with the scores, whichever run computed them).
 ``python -m benchmarks.assembly.parsing --kinds controlled`` runs Table 1 alone; ``--limit N``
-decodes only the first N videos of each table; ``--fill`` only fills the score cache, taking the
-videos that no other ``--fill`` worker has claimed, so that N processes (one per core) score the
-sets in parallel (:func:`fill_scores`) before a run that decodes them all from the cache.
+decodes only the first N videos of each table; ``--fill`` only fills the score cache on a dask
+cluster (:func:`fill_scores`: by default a local one of one single-threaded worker per core,
+or ``--scheduler ADDRESS``) before a run that decodes them all from the cache.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import itertools
 import math
+import os
 import time
 from typing import NamedTuple
 
@@ -70,8 +73,10 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from benchmarks.assembly._scores import cached_keyframe_scores, claim, is_cached
+from benchmarks.assembly import _scores
+from benchmarks.assembly._scores import cached_keyframe_scores
 from benchmarks.assembly._videos import cache_root, open_set, video_set
+from jaxpose._io import atomic_savez
 from jaxpose.eval.assembly_metrics import (
     annotated_states,
     frame_counts,
@@ -80,6 +85,7 @@ from jaxpose.eval.assembly_metrics import (
 )
 from jaxpose.methods.assembly_fusion import DEPTH_WEIGHTS, combine, select_depth_weight
 from jaxpose.methods.assembly_parser import AssemblyModel, ParserSettings, VideoScores, decode
+from jaxpose.methods.assembly_store import ScoreKey
 from jaxpose.synth.blocks import state_sequence, video_plan
 
 CONTROLLED_SEED, CHILD_SEED = 0, 1
@@ -94,7 +100,7 @@ PRUNE_GRID = (0.0, 1e-300, 1e-200, 1e-100, 1e-50, 1e-20, 1e-10, 1e-5, 1e-2, 0.5)
 ROWS = ("rgb", "depth", "combined", "combined_sum")
 
 
-class _Setup(NamedTuple):
+class Setup(NamedTuple):
     """The video sets, the child scripts, the settings and the two trained models of :func:`run`."""
 
     controlled: list
@@ -111,8 +117,11 @@ def _check_parallax(parallax) -> None:
         raise ValueError(f"parallax: expected a bool, got {parallax!r}")
 
 
-def _setup(quick: bool, parallax: bool) -> _Setup:
-    """Write the sets if missing, and train the models that score them (module docstring)."""
+@functools.cache
+def prepare(quick: bool, parallax: bool) -> Setup:
+    """Write the sets if missing, and train the models that score them (module docstring);
+    once per process (the suite's parts share it)."""
+    _check_parallax(parallax)
     size = QUICK if quick else FULL
     # registration compiles once per (grid size, template and segment capacity, channels):
     # keep the compiled code beside the cached scores, for resumed runs and the other table
@@ -129,33 +138,83 @@ def _setup(quick: bool, parallax: bool) -> _Setup:
         child, key, settings=settings, classifier=full.classifier, sequences=scripts,
         smoothing="none",
     )  # fmt: skip
-    return _Setup(controlled, child, scripts, settings, key, full, table1_model)
+    return Setup(controlled, child, scripts, settings, key, full, table1_model)
 
 
-def fill_scores(*, quick: bool = False, parallax: bool = True) -> int:
-    """Compute the cached scores of every video of both sets that is neither stored nor claimed
-    by another running worker, without decoding; returns how many videos this process scored.
+#: XLA:CPU flags of a ``--fill`` worker: one thread each, so that one worker per core neither
+#: oversubscribes the cores nor changes its floats with the machine's load.
+SINGLE_THREADED_XLA = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
-    Worker processes started side by side (one per core) share the sets: each takes the next
-    video that nobody has stored or claimed (``_scores.claim``), so they finish within a
-    video of each other whatever the videos' lengths, and :func:`run` then loads every video
-    from the cache. The scores are those :func:`run` would compute: the same models and the
-    same key (``_scores.py``).
+
+@contextlib.contextmanager
+def _client(workers: int | None, scheduler: str | None):
+    """A dask client on ``scheduler``, or on a local cluster of ``workers`` single-threaded
+    worker processes (default: one per core) pinned to :data:`SINGLE_THREADED_XLA`, sharing
+    the compilation cache of the benchmark."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        with Client(scheduler) as client:
+            yield client
+        return
+    env = {
+        "XLA_FLAGS": SINGLE_THREADED_XLA,
+        "OMP_NUM_THREADS": "1",
+        "JAX_COMPILATION_CACHE_DIR": str(cache_root() / "xla"),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "1.0",
+    }
+    with (
+        LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                     processes=True, env=env, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):  # fmt: skip
+        yield client
+
+
+def fill_scores(
+    *,
+    quick: bool = False,
+    parallax: bool = True,
+    kinds: tuple[str, ...] = ("controlled", "child"),
+    limit: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> int:
+    """Compute the stored scores of every video of ``kinds`` (the first ``limit`` of each)
+    that is not yet stored, on a dask cluster, without decoding; returns how many videos were
+    scored.
+
+    Each video is one task (``_scores.score_video_arrays``) on a worker; this process writes
+    each finished video's file atomically as it arrives, so an interrupted fill keeps every
+    finished video and a rerun skips them. The scores are those :func:`run` would compute: the
+    same models (:func:`prepare`) and the same key (``_scores.py``). With ``scheduler`` the
+    workers of that cluster must see the video sets' folders (the same ``$JAXPOSE_CACHE``).
     """
     _check_parallax(parallax)
-    setup = _setup(quick, parallax)
-    work = [(setup.table1_model, f) for f in setup.controlled]
-    work += [(setup.full, f) for f in setup.child]
-    computed = 0
-    for model, folder in tqdm(work, desc="fill scores", unit="video", miniters=1):
-        if is_cached(model, folder):
-            continue
-        with claim(model, folder) as mine:
-            # stored in between by the worker whose claim just ended: nothing to do
-            if mine and not is_cached(model, folder):
-                cached_keyframe_scores(model, folder)
-                computed += 1
-    return computed
+    setup = prepare(quick, parallax)
+    work = []
+    if "controlled" in kinds:
+        work += [(setup.table1_model, f) for f in setup.controlled[:limit]]
+    if "child" in kinds:
+        work += [(setup.full, f) for f in setup.child[:limit]]
+    todo = [(model, folder) for model, folder in work if _scores.stored(model, folder) is None]
+    if not todo:
+        return 0
+    from dask.distributed import as_completed
+
+    with _client(workers, scheduler) as client:
+        models = {id(m): client.scatter(m, broadcast=True, hash=False)
+                  for m in {id(m): m for m, _ in todo}.values()}  # fmt: skip
+        futures = {client.submit(_scores.score_video_arrays, models[id(model)], str(folder.root),
+                                 pure=False): (model, folder)
+                   for model, folder in todo}  # fmt: skip
+        with tqdm(total=len(futures), desc="fill scores", unit="video", miniters=1) as bar:
+            for future in as_completed(futures):
+                model, folder = futures[future]
+                arrays = future.result()
+                atomic_savez(_scores.cache() / ScoreKey.of(model, folder).path, arrays)
+                bar.update(1)
+    return len(todo)
 
 
 def _truth(folder) -> list:
@@ -290,7 +349,7 @@ def run(
             raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
     _check_parallax(parallax)
     start = time.perf_counter()
-    controlled, child, scripts, settings, key, full, table1_model = _setup(quick, parallax)
+    controlled, child, scripts, settings, key, full, table1_model = prepare(quick, parallax)
     union = full.space
     evaluated = {"controlled": controlled[:limit], "child": child[:limit]}
 
@@ -402,13 +461,23 @@ if __name__ == "__main__":
     cli.add_argument(
         "--fill",
         action="store_true",
-        help="only fill the score cache with the videos no other --fill worker has claimed "
-        "(one worker per core; a later run without --fill decodes from the cache)",
+        help="only fill the score cache on a dask cluster (a later run without --fill decodes "
+        "from the cache)",
+    )
+    cli.add_argument(
+        "--workers", type=int, help="--fill: local single-threaded workers (default: one per core)"
+    )
+    cli.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="--fill: the scheduler of an existing dask cluster, e.g. tcp://host:8786",
     )
     options = cli.parse_args()
     if options.fill:
-        computed = fill_scores(quick=options.quick, parallax=options.parallax)
-        print(f"fill: {computed} videos scored by this worker")
+        computed = fill_scores(quick=options.quick, parallax=options.parallax,
+                               kinds=tuple(options.kinds), limit=options.limit,
+                               workers=options.workers, scheduler=options.scheduler)  # fmt: skip
+        print(f"fill: {computed} videos scored")
         raise SystemExit(0)
     out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit,
               parallax=options.parallax)  # fmt: skip

@@ -498,6 +498,11 @@ def _reachable(tm: TransitionModel, num_steps: int) -> np.ndarray:
     return np.asarray(max_sum(tm.log_initial, tm.log_transition, zeros).visited)
 
 
+#: Version of :func:`score_modalities`' output, part of the key of stored scores
+#: (``jaxpose.methods.assembly_store``): bump it in the commit that changes any score.
+SCORER_VERSION = 1
+
+
 def score_modalities(
     model: AssemblyModel,
     video: Any,

@@ -1,38 +1,61 @@
-"""The benchmark harness: suite discovery and atomic JSON output."""
+"""The benchmark harness (benchmarks/__main__.py, benchmarks/_timing.py), through subprocesses:
+the tests import only jaxpose, never benchmarks/."""
 
 import json
-import time
+import subprocess
+import sys
+from pathlib import Path
 
-import pytest
+ROOT = Path(__file__).resolve().parents[2]
 
+
+def _python(*args, code=None):
+    command = [sys.executable, *(("-c", code) if code else ()), *args]
+    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+
+def test_the_suites_are_listed():
+    done = _python("-m", "benchmarks", "--list")
+    assert done.returncode == 0, done.stderr
+    names = [line.split()[0] for line in done.stdout.splitlines() if line.strip()]
+    assert {"core", "assembly"} <= set(names)
+
+
+def test_an_unknown_suite_exits_2():
+    done = _python("-m", "benchmarks", "no-such-suite")
+    assert done.returncode == 2 and "unknown suite" in done.stderr
+
+
+_JSON_AND_TIMING = """
+import json, sys, time
+from pathlib import Path
 from benchmarks import _timing
-from benchmarks.__main__ import available_suites, main, write_json_atomic
+from benchmarks.__main__ import write_json_atomic
+target = Path(sys.argv[1]) / "out" / "result.json"
+write_json_atomic(target, {"a": 1})
+try:
+    write_json_atomic(target, {"bad": object()})
+    failed = False
+except TypeError:
+    failed = True
+calls = []
+seconds = _timing.best_time(lambda: calls.append(1), repeats=3)
+counted = len(calls)
+calls.clear()
+nap = _timing.best_time(lambda: (calls.append(1), time.sleep(0.01)), 2, False, min_total_s=0.1)
+print(json.dumps({"failed": failed, "files": sorted(p.name for p in target.parent.iterdir()),
+                  "content": json.loads(target.read_text()), "counted": counted,
+                  "seconds": seconds, "naps": len(calls), "nap": nap,
+                  "ratio": _timing.ratio(2.0, 0.5)}))
+"""
 
 
-def test_core_suite_is_discovered():
-    assert "core" in available_suites()
-
-
-def test_unknown_suite_exits_2(capsys):
-    assert main(["no-such-suite"]) == 2
-    assert "unknown suite" in capsys.readouterr().err
-
-
-def test_write_json_atomic_leaves_no_partial_file(tmp_path):
-    target = tmp_path / "out" / "result.json"
-    write_json_atomic(target, {"a": 1})
-    assert json.loads(target.read_text()) == {"a": 1}
-    with pytest.raises(TypeError):
-        write_json_atomic(target, {"bad": object()})
-    assert json.loads(target.read_text()) == {"a": 1}  # old content survives a failed write
-    assert [p.name for p in target.parent.iterdir()] == ["result.json"]
-
-
-def test_best_time_and_ratio():
-    calls = []
-    seconds = _timing.best_time(lambda: calls.append(1), repeats=3)
-    assert len(calls) == 4 and seconds >= 0  # one warm-up, three timed
-    calls.clear()
-    nap = _timing.best_time(lambda: (calls.append(1), time.sleep(0.01)), 2, False, min_total_s=0.1)
-    assert len(calls) >= 10 and 0.01 <= nap < 0.1  # repeated until 0.1 s of calls
-    assert _timing.ratio(2.0, 0.5) == 4.0
+def test_json_output_is_atomic_and_timing_takes_the_best_call(tmp_path):
+    done = _python(str(tmp_path), code=_JSON_AND_TIMING)
+    assert done.returncode == 0, done.stderr
+    got = json.loads(done.stdout.splitlines()[-1])
+    # the old content survives a failed write, and no temporary file is left
+    assert got["failed"] and got["files"] == ["result.json"] and got["content"] == {"a": 1}
+    assert got["counted"] == 4 and got["seconds"] >= 0  # one warm-up, three timed
+    assert got["naps"] >= 10 and 0.01 <= got["nap"] < 0.1  # repeated until 0.1 s of calls
+    assert got["ratio"] == 4.0

@@ -1,0 +1,56 @@
+"""The parsing benchmark's score fill on dask (``python -m benchmarks.assembly.parsing --fill``),
+through a subprocess (tests import only jaxpose, never benchmarks/)."""
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from jaxpose.methods.assembly_store import read_scores
+from jaxpose.synth.block_video_io import read_block_video
+
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("assembly_programs")]
+
+ROOT = Path(__file__).resolve().parents[2]
+FILL = [
+    sys.executable,
+    "-m",
+    "benchmarks.assembly.parsing",
+    "--fill",
+    "--quick",
+    "--kinds",
+    "controlled",
+    "--limit",
+    "2",
+    "--workers",
+    "2",
+]
+
+
+def test_a_fill_on_two_local_workers_writes_each_video_and_a_rerun_scores_none(tmp_path):
+    env = {**os.environ, "JAXPOSE_CACHE": str(tmp_path)}
+    first = subprocess.run(FILL, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1500)
+    assert first.returncode == 0, first.stderr[-3000:]
+    assert "fill: 2 videos scored" in first.stdout and "fill scores" in first.stderr
+    scores = tmp_path / "benchmarks" / "assembly" / "scores"
+    entries = sorted(scores.rglob("*.npz"))
+    assert [p.name for p in entries] == ["video_000.npz", "video_001.npz"]
+    version, environment, model, set_name = entries[0].relative_to(scores).parts[:4]
+    assert version == "scorer-v1" and set_name == "controlled-n6-seed0-quick"
+    assert re.fullmatch(r"jax-[\w.]+_jaxlib-[\w.]+_cpu", environment)
+    assert re.fullmatch(r"[0-9a-f]{16}", model)
+    assert not list(tmp_path.rglob("*.tmp"))
+    for path in entries:  # every modality at every keyframe of its video
+        video = read_block_video(tmp_path / "benchmarks" / "assembly" / set_name / path.stem)
+        stored = read_scores(path)
+        assert set(stored) == {"rgb", "depth", "combined"}
+        assert stored["rgb"].frames.tolist() == list(video.keyframes)
+
+    written = {p: p.stat().st_mtime_ns for p in entries}
+    again = subprocess.run(FILL, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1500)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "fill: 0 videos scored" in again.stdout
+    assert {p: p.stat().st_mtime_ns for p in scores.rglob("*.npz")} == written
