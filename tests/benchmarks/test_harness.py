@@ -42,7 +42,10 @@ calls = []
 seconds = _timing.best_time(lambda: calls.append(1), repeats=3)
 counted = len(calls)
 calls.clear()
-nap = _timing.best_time(lambda: (calls.append(1), time.sleep(0.01)), 2, False, min_total_s=0.1)
+clock = [0.0]  # a fake clock: each call takes exactly 1/64 s
+time.perf_counter = lambda: clock[0]
+step = lambda: (calls.append(1), clock.__setitem__(0, clock[0] + 1 / 64))
+nap = _timing.best_time(step, 2, False, min_total_s=0.125)
 print(json.dumps({"failed": failed, "files": sorted(p.name for p in target.parent.iterdir()),
                   "content": json.loads(target.read_text()), "counted": counted,
                   "seconds": seconds, "naps": len(calls), "nap": nap,
@@ -57,5 +60,5 @@ def test_json_output_is_atomic_and_timing_takes_the_best_call(tmp_path):
     # the old content survives a failed write, and no temporary file is left
     assert got["failed"] and got["files"] == ["result.json"] and got["content"] == {"a": 1}
     assert got["counted"] == 4 and got["seconds"] >= 0  # one warm-up, three timed
-    assert got["naps"] >= 10 and 0.01 <= got["nap"] < 0.1  # repeated until 0.1 s of calls
+    assert got["naps"] == 8 and got["nap"] == 1 / 64  # repeated until 0.125 s of calls
     assert got["ratio"] == 4.0
