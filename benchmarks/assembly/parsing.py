@@ -163,11 +163,20 @@ def _client(workers: int | None, scheduler: str | None):
         "JAX_COMPILATION_CACHE_DIR": str(cache_root() / "xla"),
         "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "1.0",
     }
-    with (
-        LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                     processes=True, env=env, dashboard_address=None) as cluster,
-        Client(cluster) as client,
-    ):  # fmt: skip
+    # the worker processes are spawned while the cluster starts, and a spawned process imports
+    # this module (so jax) before the nanny applies ``env``: they inherit it from here instead
+    saved = {name: os.environ.get(name) for name in env}
+    os.environ.update(env)
+    try:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, env=env, dashboard_address=None)  # fmt: skip
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+    with cluster, Client(cluster) as client:
         yield client
 
 
