@@ -26,6 +26,7 @@ from benchmarks.assembly._videos import cache_root
 from jaxpose.methods.assembly_parser import AssemblyModel, VideoScores, score_modalities
 from jaxpose.methods.assembly_store import (
     ScoreKey,
+    environment_tag,
     read_scores,
     scores_to_arrays,
     write_scores,
@@ -63,10 +64,13 @@ def cached_keyframe_scores(model: AssemblyModel, folder) -> dict[str, VideoScore
     return scores
 
 
-def score_video_arrays(model: AssemblyModel, root: str) -> dict:
-    """The keyframe scores of the video folder ``root`` as plain arrays: the task that a
-    ``--fill`` worker runs (the client writes them, so workers need no shared cache)."""
-    return scores_to_arrays(score_modalities(model, read_block_video(root), frames="keyframes"))
+def score_video_arrays(model: AssemblyModel, root: str) -> tuple[str, dict]:
+    """The keyframe scores of the video folder ``root`` as plain arrays, with the
+    :func:`~jaxpose.methods.assembly_store.environment_tag` of the process that computed them:
+    the task that a ``--fill`` worker runs (the client writes them under the worker's
+    environment, so workers need no shared cache)."""
+    scores = score_modalities(model, read_block_video(root), frames="keyframes")
+    return environment_tag(), scores_to_arrays(scores)
 
 
 def archive(source: Path | None = None, into: Path = ARCHIVE) -> list[Path]:

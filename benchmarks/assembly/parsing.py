@@ -62,6 +62,7 @@ or ``--scheduler ADDRESS``) before a run that decodes them all from the cache.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import itertools
 import math
@@ -196,8 +197,10 @@ def fill_scores(
     Each video is one task (``_scores.score_video_arrays``) on a worker; this process writes
     each finished video's file atomically as it arrives, so an interrupted fill keeps every
     finished video and a rerun skips them. The scores are those :func:`run` would compute: the
-    same models (:func:`prepare`) and the same key (``_scores.py``). With ``scheduler`` the
-    workers of that cluster must see the video sets' folders (the same ``$JAXPOSE_CACHE``).
+    same models (:func:`prepare`) and the same key (``_scores.py``), under the environment tag
+    of the worker that computed them. With ``scheduler`` the workers of that cluster must see
+    the video sets' folders (the same ``$JAXPOSE_CACHE``) and should run single-threaded XLA
+    (:data:`SINGLE_THREADED_XLA`).
     """
     _check_parallax(parallax)
     setup = prepare(quick, parallax)
@@ -220,8 +223,9 @@ def fill_scores(
         with tqdm(total=len(futures), desc="fill scores", unit="video", miniters=1) as bar:
             for future in as_completed(futures):
                 model, folder = futures[future]
-                arrays = future.result()
-                atomic_savez(_scores.cache() / ScoreKey.of(model, folder).path, arrays)
+                environment, arrays = future.result()
+                key = dataclasses.replace(ScoreKey.of(model, folder), environment=environment)
+                atomic_savez(_scores.cache() / key.path, arrays)
                 bar.update(1)
     return len(todo)
 
