@@ -20,6 +20,8 @@ Submodules:
     fusion      combined RGB-D scores with a weighted depth term (``combine``; weight 1 is the
                 paper's sum of sec. 5.3.2) and its choice on training videos
                 (``select_depth_weight``).
+    store       cached keyframe scores keyed by ``SCORER_VERSION``, the model's arrays and the
+                jax versions; ``reproduce`` re-scores a sample to catch a stale archive.
 
 Images: RGB uint8 (``[0, 1]`` floats inside), depth in mm (NaN = missing), pixel ``(x, y)`` =
 (column, row). Registered poses are ``(theta [rad], tx [px], ty [px])`` of eq. 7.
