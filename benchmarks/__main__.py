@@ -15,8 +15,9 @@ from jaxpose._atomic import write_json_atomic
 
 def available_suites() -> list[str]:
     """Names of the suites (public modules or packages directly under ``benchmarks/``)."""
-    return sorted(m.name for m in pkgutil.iter_modules(benchmarks.__path__)
-                  if not m.name.startswith("_"))
+    return sorted(
+        m.name for m in pkgutil.iter_modules(benchmarks.__path__) if not m.name.startswith("_")
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,8 +34,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:12s} {getattr(mod, 'DESCRIPTION', '')}")
         return 0
     if args.suite not in suites:
-        print(f"benchmarks: error: unknown suite {args.suite!r}; choose from {suites}",
-              file=sys.stderr)
+        print(
+            f"benchmarks: error: unknown suite {args.suite!r}; choose from {suites}",
+            file=sys.stderr,
+        )
         return 2
     module = importlib.import_module(f"benchmarks.{args.suite}")
     result = module.run(quick=args.quick)

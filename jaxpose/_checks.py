@@ -83,7 +83,7 @@ def _check_shape(name: str, shape: tuple[int, ...], spec: ShapeSpec, dims: dict[
         raise TypeError("'...' may only be the first entry of a shape spec")
     ok = len(shape) >= len(core) if leading else len(shape) == len(core)
     if ok:
-        tail = shape[len(shape) - len(core):] if core else ()
+        tail = shape[len(shape) - len(core) :] if core else ()
         pending: dict[str, int] = {}
         for want, got in zip(core, tail, strict=True):
             if want is None:

@@ -64,8 +64,11 @@ SYSTEMS: tuple[System, ...] = (
     System("track", "001", "3D tracking with adaptive colour-histogram appearance", "planned"),
     System("multiview", "002", "multi-view 3D pose and body shape from visual hulls", "planned"),
     System(
-        "assembly", "003", "block-assembly RGB-D video to state graphs",
-        "available: jaxpose assembly", _assembly_scene,
+        "assembly",
+        "003",
+        "block-assembly RGB-D video to state graphs",
+        "available: jaxpose assembly",
+        _assembly_scene,
     ),  # fmt: skip
 )
 

@@ -57,8 +57,9 @@ def _fold(x: Array, combine, axis: int, folds: int = _FOLDS, min_size: int = 1) 
         half, odd = divmod(x.shape[axis], 2)
         if odd or half < min_size:
             break
-        x = combine(lax.slice_in_dim(x, 0, half, axis=axis),
-                    lax.slice_in_dim(x, half, 2 * half, axis=axis))
+        x = combine(
+            lax.slice_in_dim(x, 0, half, axis=axis), lax.slice_in_dim(x, half, 2 * half, axis=axis)
+        )
     return x
 
 

@@ -89,8 +89,11 @@ def test_sparse_vecmat_equals_dense_with_padding():
     predecessors = np.concatenate([predecessors, np.zeros((6, 2), int)], axis=1)  # padding
     log_prob = np.concatenate([log_prob, np.full((6, 2), -np.inf)], axis=1)
     dense = maxplus_vecmat(jnp.asarray(delta, jnp.float32), jnp.asarray(log_a, jnp.float32))
-    sparse = maxplus_vecmat_sparse(jnp.asarray(delta, jnp.float32), jnp.asarray(predecessors),
-                                   jnp.asarray(log_prob, jnp.float32))
+    sparse = maxplus_vecmat_sparse(
+        jnp.asarray(delta, jnp.float32),
+        jnp.asarray(predecessors),
+        jnp.asarray(log_prob, jnp.float32),
+    )
     np.testing.assert_array_equal(sparse, dense)
 
 
@@ -104,5 +107,8 @@ def test_matmul_matches_loops_is_associative_and_never_nan():
     ab = maxplus_matmul(f32[0], f32[1])
     np.testing.assert_allclose(ab, expected, rtol=1e-6)
     assert not np.isnan(np.asarray(ab)).any()
-    np.testing.assert_allclose(maxplus_matmul(ab, f32[2]),
-                               maxplus_matmul(f32[0], maxplus_matmul(f32[1], f32[2])), rtol=1e-6)
+    np.testing.assert_allclose(
+        maxplus_matmul(ab, f32[2]),
+        maxplus_matmul(f32[0], maxplus_matmul(f32[1], f32[2])),
+        rtol=1e-6,
+    )

@@ -29,11 +29,18 @@ def test_there_are_notebooks():
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("JAXPOSE_QUICK", "1")  # the kernel inherits it: the quick configuration
     nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": str(path.parent)}}).execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
-              if o.output_type == "error"]
+    NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+    ).execute()
+    errors = [
+        o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
+    ]
     assert not errors
-    figures = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
-               if "image/png" in o.get("data", {})]
+    figures = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.outputs
+        if "image/png" in o.get("data", {})
+    ]
     assert figures, "a walkthrough shows its results as figures"

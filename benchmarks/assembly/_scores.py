@@ -23,6 +23,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from benchmarks.assembly._videos import cache_root
+from jaxpose.io.block_video import read_block_video
 from jaxpose.methods.assembly import AssemblyModel, VideoScores, score_modalities
 from jaxpose.methods.assembly.store import (
     ScoreKey,
@@ -31,7 +32,6 @@ from jaxpose.methods.assembly.store import (
     scores_to_arrays,
     write_scores,
 )
-from jaxpose.io.block_video import read_block_video
 
 _SOURCES = Path(__file__).resolve().parents[2]
 #: The committed score archive (module docstring): searched before the user cache.

@@ -17,5 +17,6 @@ PARTS = ("viterbi", "lsq", "bounded_lsq", "mcmc")
 
 def run(quick: bool = False) -> dict:
     """Run every part and return ``{part: result}``."""
-    return {part: importlib.import_module(f"benchmarks.core.{part}").run(quick=quick)
-            for part in PARTS}
+    return {
+        part: importlib.import_module(f"benchmarks.core.{part}").run(quick=quick) for part in PARTS
+    }

@@ -80,8 +80,11 @@ def run(quick: bool = False) -> dict:
 
     @jax.jit
     def solve_all(targets_):
-        return jax.vmap(lambda t: multistart_least_squares(
-            residual, starts32, t, lower=lower32, upper=upper32, rtol=1e-6, atol=1e-7))(targets_)
+        return jax.vmap(
+            lambda t: multistart_least_squares(
+                residual, starts32, t, lower=lower32, upper=upper32, rtol=1e-6, atol=1e-7
+            )
+        )(targets_)
 
     targets32 = jnp.asarray(targets, jnp.float32)
     t0 = time.perf_counter()
@@ -93,9 +96,20 @@ def run(quick: bool = False) -> dict:
     def scipy_loop():
         out = []
         for target in targets:
-            sols = [least_squares(_np_residual, s, jac=_np_jacobian, bounds=(LOWER, UPPER),
-                                  method="trf", args=(target,), xtol=1e-12, ftol=1e-12,
-                                  gtol=1e-12) for s in STARTS]
+            sols = [
+                least_squares(
+                    _np_residual,
+                    s,
+                    jac=_np_jacobian,
+                    bounds=(LOWER, UPPER),
+                    method="trf",
+                    args=(target,),
+                    xtol=1e-12,
+                    ftol=1e-12,
+                    gtol=1e-12,
+                )
+                for s in STARTS
+            ]
             out.append(min(sols, key=lambda r: r.cost))
         return out
 
@@ -106,8 +120,9 @@ def run(quick: bool = False) -> dict:
     bar.close()
 
     ours = np.asarray(result.best_value, np.float64)
-    ours_norm = np.linalg.norm(np.stack([_np_residual(th, t) for th, t in
-                                         zip(ours, targets, strict=True)]), axis=1)
+    ours_norm = np.linalg.norm(
+        np.stack([_np_residual(th, t) for th, t in zip(ours, targets, strict=True)]), axis=1
+    )
     scipy_norm = np.array([np.linalg.norm(r.fun) for r in scipy_results])
     inside = bool(np.all((ours >= LOWER) & (ours <= UPPER)))
     unreachable = ~reachable
@@ -125,7 +140,8 @@ def run(quick: bool = False) -> dict:
         "max_residual": float(ours_norm[reachable].max()),
         "scipy_max_residual": float(scipy_norm[reachable].max()),
         "unreachable_max_residual_excess_vs_scipy": float(
-            (ours_norm - scipy_norm)[unreachable].max()),
+            (ours_norm - scipy_norm)[unreachable].max()
+        ),
         "unreachable_joints_on_bound": int(on_bound[unreachable].sum()),
         "solutions_inside_bounds": inside,
         "jaxpose_max_steps": int(np.asarray(result.num_steps).max()),

@@ -52,9 +52,13 @@ NOISE = 0.05
 # converge, which here takes 19-22 steps); the last few running starts go on in a gathered
 # batch of 8, 4, 2, 1 rows; normal equations (3 parameters, 4,800 residuals) are cheaper than a
 # QR of the tall Jacobian.
-JAXPOSE_OPTIONS = {"rtol": 1e-4, "atol": 1e-4,
-                   "early_exit": EarlyExit(patience=5, wait_for_best=False),
-                   "lanes": (8, 4, 2, 1), "linear_solver": "cholesky"}
+JAXPOSE_OPTIONS = {
+    "rtol": 1e-4,
+    "atol": 1e-4,
+    "early_exit": EarlyExit(patience=5, wait_for_best=False),
+    "lanes": (8, 4, 2, 1),
+    "linear_solver": "cholesky",
+}
 
 
 def _downsample(img: np.ndarray, factor: int) -> np.ndarray:
@@ -77,8 +81,10 @@ def make_scene(seed: int = 0):
     rows = np.linspace(0, background.shape[0] - 1, 120)
     cols = np.linspace(0, background.shape[1] - 1, 160)
     rr, cc = np.meshgrid(rows, cols, indexing="ij")
-    image = np.stack([ndimage.map_coordinates(background[..., ch], [rr, cc], order=1)
-                      for ch in range(3)], axis=-1)
+    image = np.stack(
+        [ndimage.map_coordinates(background[..., ch], [rr, cc], order=1) for ch in range(3)],
+        axis=-1,
+    )
     # Image pixel p = R u + tau  =>  template position u = R^T (p - tau).
     angle, tau = TRUE_POSE[0], TRUE_POSE[1:]
     ys, xs = np.mgrid[0:120, 0:160].astype(np.float64)
@@ -115,8 +121,13 @@ def jax_residual(params, problem):
 def numpy_residual(params, image, template_flat, grid):
     """The same residual in numpy / scipy.ndimage (float64)."""
     x, y = _rotate(params, grid, np)
-    values = np.stack([ndimage.map_coordinates(image[..., ch], [y, x], order=1, mode="nearest")
-                       for ch in range(image.shape[-1])], axis=-1)
+    values = np.stack(
+        [
+            ndimage.map_coordinates(image[..., ch], [y, x], order=1, mode="nearest")
+            for ch in range(image.shape[-1])
+        ],
+        axis=-1,
+    )
     return (values - template_flat).ravel()
 
 
@@ -138,8 +149,11 @@ def run(quick: bool = False) -> dict:
     grid = _template_grid(template.shape[0])
     starts = make_starts()
     template_flat = template.reshape(-1, 3)
-    problem = (jnp.asarray(image, jnp.float32), jnp.asarray(template_flat, jnp.float32),
-               jnp.asarray(grid, jnp.float32))
+    problem = (
+        jnp.asarray(image, jnp.float32),
+        jnp.asarray(template_flat, jnp.float32),
+        jnp.asarray(grid, jnp.float32),
+    )
     starts32 = jnp.asarray(starts, jnp.float32)
     bar = tqdm(total=3, desc="core/lsq", leave=False)
 
@@ -154,8 +168,10 @@ def run(quick: bool = False) -> dict:
     bar.update()
 
     def scipy_loop():
-        return [least_squares(numpy_residual, s, method="trf",
-                              args=(image, template_flat, grid)) for s in starts]
+        return [
+            least_squares(numpy_residual, s, method="trf", args=(image, template_flat, grid))
+            for s in starts
+        ]
 
     t0 = time.perf_counter()
     scipy_results = scipy_loop()
@@ -171,6 +187,7 @@ def run(quick: bool = False) -> dict:
         def one(s):
             sol = optx.least_squares(jax_residual, lm, s, problem_, throw=False, max_steps=256)
             return sol.value, sol.stats["num_steps"]
+
         return jax.vmap(one)(starts_)
 
     naive_values, naive_steps = jax.block_until_ready(naive(starts32, problem))
@@ -179,8 +196,9 @@ def run(quick: bool = False) -> dict:
     bar.close()
 
     def cost64(params):
-        return 0.5 * float(np.sum(numpy_residual(np.asarray(params, np.float64), image,
-                                                 template_flat, grid) ** 2))
+        return 0.5 * float(
+            np.sum(numpy_residual(np.asarray(params, np.float64), image, template_flat, grid) ** 2)
+        )
 
     ours_best = np.asarray(result.best_value, np.float64)
     scipy_best = min(scipy_results, key=lambda r: r.cost)

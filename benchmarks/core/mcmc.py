@@ -57,9 +57,7 @@ def _jaxpose_run(log_density, scale):
 
 
 def _blackjax_run(log_density, scale):
-    rmh = blackjax.additive_step_random_walk(
-        log_density, blackjax.mcmc.random_walk.normal(scale)
-    )
+    rmh = blackjax.additive_step_random_walk(log_density, blackjax.mcmc.random_walk.normal(scale))
 
     @jax.jit
     def run(keys, x0):
@@ -86,8 +84,10 @@ def run(quick: bool = False) -> dict:
     log_density, scale = _target()
     keys = jax.random.split(jax.random.key(0), CHAINS)
     x0 = jax.random.normal(jax.random.key(1), (CHAINS, DIM))
-    fns = {"jaxpose": _jaxpose_run(log_density, scale),
-           "blackjax": _blackjax_run(log_density, scale)}
+    fns = {
+        "jaxpose": _jaxpose_run(log_density, scale),
+        "blackjax": _blackjax_run(log_density, scale),
+    }
     out = {"chains": CHAINS, "steps": STEPS, "dim": DIM, "repeats": repeats}
     for name, fn in fns.items():
         start = time.perf_counter()

@@ -177,6 +177,8 @@ def _coarse_level(image, present, templates):
     grids = templates.reshape(templates.shape[0], size, size, -1)
     halved = _halve(grids).reshape(templates.shape[0], -1, templates.shape[2])
     return coarse, weight, halved, template_offsets(size // 2)
+
+
 _TO_COARSE = (np.array([1.0, 0.5, 0.5]), np.array([0.0, -0.25, -0.25]))
 """Pose map ``(scale, shift)`` to the coarse level: ``x_coarse = (x - 1/2) / 2``."""
 
@@ -311,6 +313,8 @@ def _refine_layered(image, present, layer_args, starts, options):
     )
     best = jnp.argmin(sse)
     return poses[best], sse[best], steps
+
+
 MIN_LAYER_CAPACITY = 4
 """Layers of a multi-level sub-part are padded to at least this many (:func:`_layer_capacity`):
 the test world's tallest sub-parts have four levels, so one compiled program per layer grid
@@ -472,9 +476,7 @@ def register(
         raise ValueError("parallax, principal_point: give both or neither")
     if parallax is not None:
         check_layers(parallax, templates.shape[0], dims["C"])
-        principal_point = check_array("principal_point", principal_point, (2,)).astype(
-            image.dtype
-        )
+        principal_point = check_array("principal_point", principal_point, (2,)).astype(image.dtype)
     threads = available_cores() if threads is None else check_int("threads", threads, minimum=1)
     starts = registration_starts(centroids, num_rotations)
     if pairs is None:

@@ -101,7 +101,6 @@ _BLEND = {"torso": (0.07, 10.0), "head": (0.03, 0.075), "upper_arm": (0.045, 0.0
           "shin": (0.045, 0.07), "foot": (0.03, 0.05)}  # fmt: skip
 
 
-
 def _ellipse_perimeter(a: Any, b: Any) -> Any:
     """Ramanujan's second approximation of the perimeter of an ellipse with semi-axes a, b."""
     h = ((a - b) / (a + b)) ** 2
@@ -285,7 +284,6 @@ def _skin_weights(x: np.ndarray, labels: np.ndarray, j: np.ndarray) -> np.ndarra
     w[rows, pick] = w_child
     w[rows, np.asarray(PART_PARENT)[pick]] += 1.0 - w_child
     return w
-
 
 
 def _loop_perimeter(mesh: trimesh.Trimesh, origin: np.ndarray, normal: np.ndarray) -> float:

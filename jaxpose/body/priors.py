@@ -50,8 +50,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
-from jaxpose._checks import check_array, check_int, check_key, check_positive
 from jaxpose._atomic import atomic_savez
+from jaxpose._checks import check_array, check_int, check_key, check_positive
 from jaxpose.body import mocap
 from jaxpose.body.joints import JOINT_INDEX
 from jaxpose.body.parts10 import (

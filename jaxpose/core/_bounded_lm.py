@@ -145,8 +145,11 @@ def bounded_lm_stepper(fn, y0, args, lower, upper, rtol: float, atol: float):
         room = jnp.where(inside & (delta != 0), room, jnp.inf)
         fraction = jnp.minimum(1.0, jnp.min(room))
         hit = room <= fraction
-        trial = jnp.where(hit, jnp.where(delta > 0, upper, lower),
-                          jnp.clip(theta + fraction * delta, lower, upper))
+        trial = jnp.where(
+            hit,
+            jnp.where(delta > 0, upper, lower),
+            jnp.clip(theta + fraction * delta, lower, upper),
+        )
         step = trial - theta
         r_trial, grad_trial, hess_trial = _residual_and_normal(fn, trial, args)
         cost, cost_trial = 0.5 * r @ r, 0.5 * r_trial @ r_trial
@@ -156,13 +159,18 @@ def bounded_lm_stepper(fn, y0, args, lower, upper, rtol: float, atol: float):
         # Radius update of scipy's trf (Nocedal & Wright 2006, algorithm 4.1).
         length = jnp.linalg.norm(step)
         radius_new = jnp.where(
-            ~accept | (gain < 0.25), 0.25 * length,
-            jnp.where((gain > 0.75) & (length >= 0.95 * radius), 2.0 * radius, radius))
-        small = (jnp.all(jnp.abs(delta) <= atol + rtol * jnp.abs(theta))
-                 & jnp.all(jnp.abs(r_trial - r) <= atol + rtol * jnp.abs(r)))
+            ~accept | (gain < 0.25),
+            0.25 * length,
+            jnp.where((gain > 0.75) & (length >= 0.95 * radius), 2.0 * radius, radius),
+        )
+        small = jnp.all(jnp.abs(delta) <= atol + rtol * jnp.abs(theta)) & jnp.all(
+            jnp.abs(r_trial - r) <= atol + rtol * jnp.abs(r)
+        )
         theta_new, r_new, grad_new, hess_new, cost_new = jax.tree_util.tree_map(
             lambda n, o: jnp.where(accept, n, o),
-            (trial, r_trial, grad_trial, hess_trial, cost_trial), (theta, r, grad, hess, cost))
+            (trial, r_trial, grad_trial, hess_trial, cost_trial),
+            (theta, r, grad, hess, cost),
+        )
         state_new = _LMState(r_new, grad_new, hess_new, radius_new, mu_new)
         return theta_new, state_new, small, jnp.isfinite(cost_new), cost_new
 

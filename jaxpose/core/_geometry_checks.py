@@ -69,7 +69,6 @@ def require_nonsingular(name: str, a: ArrayLike, what: str) -> None:
         raise ValueError(f"{name}: expected {what}, got a (numerically) singular matrix")
 
 
-
 def require_unit(name: str, part: ArrayLike, what: str) -> None:
     if is_concrete(part):
         err = float(np.max(np.abs(np.linalg.norm(part, axis=-1) - 1.0)))
@@ -91,4 +90,3 @@ def same_batch(names: tuple[str, ...], shapes: tuple[tuple[int, ...], ...]) -> N
     if len(set(shapes)) > 1:
         listed = ", ".join(f"{n} {s}" for n, s in zip(names, shapes, strict=True))
         raise ValueError(f"{names[-1]}: expected equal leading batch shapes, got {listed}")
-

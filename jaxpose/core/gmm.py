@@ -145,7 +145,6 @@ class Gaussian(NamedTuple):
     cov: Float[Array, "D D"]
 
 
-
 # --------------------------------------------------------------------------------------------
 # Validation helpers.
 
@@ -320,9 +319,7 @@ def _sample(gmm: GMM, key: Array, n: int) -> tuple[Array, Array]:
     return _draw(key, gmm.log_weights, gmm.means, gmm.variances, (n,))
 
 
-def sample(
-    gmm: GMM, key: Array, n: int
-) -> tuple[Float[Array, "n D"], Int[Array, " n"]]:
+def sample(gmm: GMM, key: Array, n: int) -> tuple[Float[Array, "n D"], Int[Array, " n"]]:
     """Draw ``n`` samples: a component ``k ~ lambda`` (active ones only), then ``N(mu^k, var^k)``.
 
     Returns:
@@ -359,9 +356,7 @@ def _condition(gmm: GMM, x_obs: Array, observed_dims: tuple[int, ...]) -> GMM:
     return GMM(weights, gmm.means[:, free], gmm.variances[:, free], gmm.mask)
 
 
-def condition(
-    gmm: GMM, x_obs: Float[ArrayLike, " d_j"], observed_dims: Sequence[int]
-) -> GMM:
+def condition(gmm: GMM, x_obs: Float[ArrayLike, " d_j"], observed_dims: Sequence[int]) -> GMM:
     """The conditional ``p(x_i | x_j)`` of a joint mixture ``p(x_i, x_j)`` (paper 000 sec. 2).
 
     With ``Sigma^k = diag(Lambda_ii^k, Lambda_jj^k)`` the conditional is again a mixture with the

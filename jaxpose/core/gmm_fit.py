@@ -49,8 +49,9 @@ def _check_data(x, sample_weights, k: int):
     x = check_array("x", x, ("N", "D"), dims=dims)
     if sample_weights is None:
         sample_weights = jnp.ones(x.shape[:1], dtype=x.dtype)
-    sample_weights = check_array("sample_weights", sample_weights, ("N",), dims=dims,
-                                 nonnegative=True)
+    sample_weights = check_array(
+        "sample_weights", sample_weights, ("N",), dims=dims, nonnegative=True
+    )
     k = check_int("k", k, minimum=1)
     if k > x.shape[0]:
         raise ValueError(f"k: expected at most N = {x.shape[0]} components, got {k}")
@@ -199,4 +200,3 @@ def fit_em(
     return _fit(
         x, sample_weights, init_means, jnp.asarray(max_iter), jnp.asarray(tol, x.dtype), floor
     )
-

@@ -71,9 +71,9 @@ class KLUpdate(NamedTuple):
     kl: Float[Array, " K"]
 
 
-
-def _reestimate(samples: Array, component: Array, sample_weights: Array, k: int,
-                var_floor: Array) -> ComponentEstimate:
+def _reestimate(
+    samples: Array, component: Array, sample_weights: Array, k: int, var_floor: Array
+) -> ComponentEstimate:
     onehot = jax.nn.one_hot(component, k, dtype=samples.dtype)  # out-of-range tags: zero rows
     total = jnp.sum(sample_weights)
     normalised = sample_weights / jnp.where(total > 0, total, 1.0)
@@ -90,8 +90,9 @@ def _check_tagged(samples, component, sample_weights, d: int | None):
     dims: dict[str, int] = {}
     samples = check_array("samples", samples, ("N", d if d is not None else "d"), dims=dims)
     component = check_array("component", component, ("N",), dims=dims, dtype="int")
-    sample_weights = check_array("sample_weights", sample_weights, ("N",), dims=dims,
-                                 nonnegative=True)
+    sample_weights = check_array(
+        "sample_weights", sample_weights, ("N",), dims=dims, nonnegative=True
+    )
     weights_np = host_values(sample_weights)
     if weights_np is not None and not weights_np.sum() > 0:
         raise ValueError("sample_weights: expected a positive sum")

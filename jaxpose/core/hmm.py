@@ -106,6 +106,7 @@ class Decoding(NamedTuple):
     visited: Bool[Array, "*batch T S"]
     visited_fraction: Float[Array, "*batch"]
 
+
 Transitions = Float[Array, "S S"] | SparseTransitions
 
 

@@ -266,8 +266,16 @@ def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
     num = y0.shape[0]
     inf = jnp.full((num,), jnp.inf, y0.dtype)
     zeros = jnp.zeros((num,), jnp.int32)
-    carry0 = (jnp.array(0), y0, state0, jnp.full((num,), _RUNNING, jnp.int32), zeros, inf, inf,
-              zeros)
+    carry0 = (
+        jnp.array(0),
+        y0,
+        state0,
+        jnp.full((num,), _RUNNING, jnp.int32),
+        zeros,
+        inf,
+        inf,
+        zeros,
+    )
 
     def loop(carry, lanes, outside_cost, outside_converged):
         """The batched loop over ``carry``'s rows, while more than ``lanes`` of them run.
@@ -294,13 +302,17 @@ def _run(step_one, y0, state0, cfg: _Config) -> _Outcome:
             if rule is not None:
                 converged = converged | (stall_new >= rule.patience)
             status_new = jnp.where(
-                ~ok, FAILED,
-                jnp.where(converged, CONVERGED,
-                          jnp.where(steps_new >= cfg.max_steps, MAX_STEPS, _RUNNING)))
+                ~ok,
+                FAILED,
+                jnp.where(
+                    converged, CONVERGED, jnp.where(steps_new >= cfg.max_steps, MAX_STEPS, _RUNNING)
+                ),
+            )
             keep = running & ok
             y, state, cost = _where(keep, (y_new, state_new, cost_new), (y, state, cost))
             status, steps, ref, stall = _where(
-                running, (status_new, steps_new, ref_new, stall_new), (status, steps, ref, stall))
+                running, (status_new, steps_new, ref_new, stall_new), (status, steps, ref, stall)
+            )
             if rule is not None:
                 best_cost, best_converged = _best(cost, status, outside_cost, outside_converged)
                 dominated = (
@@ -356,7 +368,6 @@ def _gather(carry, lanes: int, outside_cost, outside_converged, finish):
     k, *done = finish((k, *picked), best_cost, best_converged)
     merged = jax.tree_util.tree_map(lambda a, b: a.at[rows].set(b), per_start, tuple(done))
     return (k, *merged)
-
 
 
 def _safe_bounds(lower, upper):
@@ -540,14 +551,17 @@ def multistart_least_squares(
         check_int("early_exit.min_steps", early_exit.min_steps, minimum=0)
         check_nonnegative("early_exit.margin", early_exit.margin)
         if not isinstance(early_exit.wait_for_best, bool):
-            raise ValueError(f"early_exit.wait_for_best: expected a bool, "
-                             f"got {early_exit.wait_for_best!r}")
+            raise ValueError(
+                f"early_exit.wait_for_best: expected a bool, got {early_exit.wait_for_best!r}"
+            )
     if (lower is None) != (upper is None):
         raise ValueError("lower, upper: give both bounds or neither (use -inf / inf)")
     if lower is not None:
         if solver != "lm":
-            raise ValueError(f"solver: bounds take projected Levenberg-Marquardt steps; use "
-                             f"solver='lm', got {solver!r}")
+            raise ValueError(
+                f"solver: bounds take projected Levenberg-Marquardt steps; use "
+                f"solver='lm', got {solver!r}"
+            )
         num_params = starts.shape[1]
         lower = _check_bound("lower", lower, num_params, starts.dtype)
         upper = _check_bound("upper", upper, num_params, starts.dtype)
@@ -565,7 +579,8 @@ def multistart_least_squares(
     else:
         residuals = eqx.filter_eval_shape(residual_fn, starts[0], args)
     if not isinstance(residuals, jax.Array | jax.ShapeDtypeStruct) or not jnp.issubdtype(
-            residuals.dtype, jnp.floating):
+        residuals.dtype, jnp.floating
+    ):
         raise ValueError(f"residual_fn: expected one floating array of residuals, got {residuals}")
     if isinstance(residuals, jax.Array):
         bad = ~np.all(np.isfinite(np.asarray(residuals)), axis=1)

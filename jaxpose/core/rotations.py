@@ -82,7 +82,6 @@ def _order_arg(order: str) -> str:
     return check_choice("order", order, EULER_ORDERS)
 
 
-
 # ----------------------------------------------------------------------------- quaternions
 
 
@@ -209,9 +208,7 @@ def _to_radians(angles: Array, degrees: bool) -> Array:
     return jnp.deg2rad(angles) if degrees else angles
 
 
-def euler_to_quat(
-    angles: ArrayLike, order: str, *, degrees: bool = False
-) -> Float[Array, "... 4"]:
+def euler_to_quat(angles: ArrayLike, order: str, *, degrees: bool = False) -> Float[Array, "... 4"]:
     """Unit quaternions (``w >= 0``) of ``(..., 3)`` Euler angles listed in ``order``.
 
     ``order`` is one of ``EULER_ORDERS`` (upper case intrinsic, lower case extrinsic; see the
@@ -222,9 +219,7 @@ def euler_to_quat(
     return rm.euler_to_quat(_to_radians(angles, degrees), *rm.euler_code(order))
 
 
-def quat_to_euler(
-    q: ArrayLike, order: str, *, degrees: bool = False
-) -> Float[Array, "... 3"]:
+def quat_to_euler(q: ArrayLike, order: str, *, degrees: bool = False) -> Float[Array, "... 3"]:
     """Euler angles ``(..., 3)`` in ``order`` of nonzero quaternions ``(..., 4)``.
 
     Ranges as scipy: first and third angle in ``[-pi, pi)``, the middle one in
@@ -246,9 +241,7 @@ def euler_to_matrix(
     return rm.quat_to_matrix(euler_to_quat(angles, order, degrees=degrees))
 
 
-def matrix_to_euler(
-    R: ArrayLike, order: str, *, degrees: bool = False
-) -> Float[Array, "... 3"]:
+def matrix_to_euler(R: ArrayLike, order: str, *, degrees: bool = False) -> Float[Array, "... 3"]:
     """Euler angles in ``order`` of ``(..., 3, 3)`` rotations (see :func:`quat_to_euler`)."""
     order = _order_arg(order)
     angles = rm.quat_to_euler(rm.matrix_to_quat(chk.rotation_arg("R", R)), *rm.euler_code(order))

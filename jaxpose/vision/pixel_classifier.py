@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from jaxpose._atomic import atomic_savez
 from jaxpose._checks import (
     check_array,
     check_int,
@@ -41,7 +42,6 @@ from jaxpose._checks import (
     check_rng,
     host_values,
 )
-from jaxpose._atomic import atomic_savez
 from jaxpose.core.gmm_fit import kmeans_plus_plus
 
 __all__ = [

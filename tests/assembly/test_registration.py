@@ -133,7 +133,6 @@ def test_problems_on_threads_equal_one_call(templates, coarse_to_fine):
     assert one.pose.shape == (2, 2, 3)
 
 
-
 @pytest.mark.parametrize("threads", [1, 2])
 def test_chosen_pairs_equal_their_entries_of_every_pair(templates, threads):
     """``pairs`` solves only the chosen (template, centroid) problems: bit for bit their entries
@@ -154,6 +153,7 @@ def test_chosen_pairs_equal_their_entries_of_every_pair(templates, threads):
             assert (b[~chosen] == 0).all() and (a[~chosen] > 0).any()
         else:
             assert np.isnan(b[~chosen]).all()
+
 
 def test_scores_prefer_the_true_hypothesis_and_combined_is_the_sum():
     rgb, depth, missing, centroid = _frame()
@@ -202,8 +202,6 @@ def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
     assert -1e-3 * energy <= gap <= 0.0
 
 
-
-
 def _cover(boxes, pose):
     """``(H, W)`` bool: the image pixels whose centre maps into a covered pixel of the template
     of ``boxes`` at ``pose`` (inverse mapping, rounded to the template grid)."""
@@ -216,6 +214,7 @@ def _cover(boxes, pose):
     col, row = np.rint(u + c).astype(int), np.rint(v + c).astype(int)
     inside = (col >= 0) & (col < template.shape[1]) & (row >= 0) & (row < template.shape[0])
     return inside & template[np.clip(row, 0, len(template) - 1), np.clip(col, 0, len(template) - 1)]
+
 
 def test_lazy_occluders_score_as_registering_every_sub_part_at_every_occluder(monkeypatch):
     """Occluder gains are registered only where an assignment bounded by their cap (0) would
@@ -301,6 +300,7 @@ def test_two_sub_parts_cannot_explain_the_same_blocks():
     gap = scores.log_lik[1] - scores.log_lik[0]
     assert gap == pytest.approx(-energy / (2 * hs.SIGMA2["depth"]), rel=1e-3)
     assert sorted(scores.segments[1].tolist())[0] == -1
+
 
 def test_a_template_off_the_image_pays_as_on_the_bare_table():
     """Past the border the image is bare table: a template registered from a start off the

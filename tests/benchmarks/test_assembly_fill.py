@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from jaxpose.methods.assembly.store import read_scores
 from jaxpose.io.block_video import read_block_video
+from jaxpose.methods.assembly.store import read_scores
 
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("assembly_programs")]
 

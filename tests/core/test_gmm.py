@@ -36,8 +36,11 @@ def _params(seed, k=4, d=3):
 def _ref_log_joint(weights, means, variances, mask, x):
     """float64 log density of a masked diagonal mixture from scipy.stats, at points x (n, D)."""
     w = np.where(mask, weights, 0.0) / np.sum(np.where(mask, weights, 0.0))
-    terms = [np.log(w[k]) + stats.multivariate_normal(means[k], np.diag(variances[k])).logpdf(x)
-             for k in range(len(w)) if mask[k]]
+    terms = [
+        np.log(w[k]) + stats.multivariate_normal(means[k], np.diag(variances[k])).logpdf(x)
+        for k in range(len(w))
+        if mask[k]
+    ]
     return logsumexp(np.stack(terms, axis=-1), axis=-1)
 
 
@@ -59,8 +62,9 @@ def test_log_prob_and_component_log_prob_match_scipy():
     mask = np.array([True, True, False, True])
     g = GMM.create(w, m, v, mask)
     x = np.random.default_rng(2).normal(scale=3.0, size=(50, 3))
-    np.testing.assert_allclose(log_prob(g, x), _ref_log_joint(w, m, v, mask, x),
-                               rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(
+        log_prob(g, x), _ref_log_joint(w, m, v, mask, x), rtol=1e-5, atol=1e-4
+    )
     per = np.asarray(component_log_prob(g, x))
     wn = np.asarray(g.weights, dtype=np.float64)
     for k in (0, 1, 3):
@@ -132,8 +136,7 @@ def test_condition_vmaps_over_parent_samples_like_a_loop():
     w, m, v = _params(8, k=5, d=4)
     g = GMM.create(w, m, v)
     xj = np.random.default_rng(9).normal(size=(20, 2))
-    batched = jax.jit(jax.vmap(condition, in_axes=(None, 0, None)), static_argnums=2)(
-        g, xj, (2, 3))
+    batched = jax.jit(jax.vmap(condition, in_axes=(None, 0, None)), static_argnums=2)(g, xj, (2, 3))
     assert batched.means.shape == (20, 5, 2)
     for n in range(20):
         one = condition(g, xj[n], (2, 3))
@@ -150,7 +153,7 @@ def test_sample_conditional_draws_components_by_conditional_weights():
     assert samples.shape == (2 * n, 1) and comp.shape == (2 * n,)
     for half, x_obs in enumerate((m[0, 1], m[2, 1])):
         expected = np.asarray(condition(g, np.array([x_obs]), (1,)).weights, dtype=np.float64)
-        counts = np.bincount(np.asarray(comp[half * n:(half + 1) * n]), minlength=3)
+        counts = np.bincount(np.asarray(comp[half * n : (half + 1) * n]), minlength=3)
         keep = expected > 0
         f_exp = n * expected[keep] / expected[keep].sum()
         assert stats.chisquare(counts[keep], f_exp).pvalue > 1e-3
@@ -230,16 +233,20 @@ def test_moment_match_against_numpy_on_samples_and_entropy_against_scipy():
     assert np.all(np.abs(np.asarray(ours.cov) - np.cov(x.T)) < 5 * se_cov)
     # Exact second moment: E[x x^T] - E[x] E[x]^T, in float64.
     exact_mean = wn @ m
-    exact_cov = (np.einsum("k,ki,kj->ij", wn, m, m) + np.diag(wn @ v)
-                 - np.outer(exact_mean, exact_mean))
+    exact_cov = (
+        np.einsum("k,ki,kj->ij", wn, m, m) + np.diag(wn @ v) - np.outer(exact_mean, exact_mean)
+    )
     np.testing.assert_allclose(ours.cov, exact_cov, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(
-        entropy(g), stats.multivariate_normal(exact_mean, exact_cov).entropy(), rtol=1e-5)
-    np.testing.assert_allclose(gaussian_entropy(exact_cov),
-                               stats.multivariate_normal(cov=exact_cov).entropy(), rtol=1e-5)
+        entropy(g), stats.multivariate_normal(exact_mean, exact_cov).entropy(), rtol=1e-5
+    )
+    np.testing.assert_allclose(
+        gaussian_entropy(exact_cov), stats.multivariate_normal(cov=exact_cov).entropy(), rtol=1e-5
+    )
     batch = gaussian_entropy(np.stack([exact_cov, np.eye(3)]))
-    np.testing.assert_allclose(batch[1], stats.multivariate_normal(cov=np.eye(3)).entropy(),
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        batch[1], stats.multivariate_normal(cov=np.eye(3)).entropy(), rtol=1e-6
+    )
 
 
 def test_reestimate_against_numpy_weighted_moments():
@@ -255,16 +262,21 @@ def test_reestimate_against_numpy_weighted_moments():
         np.testing.assert_allclose(est.weight[j], wts[sel].sum() / wts.sum(), rtol=1e-5)
         np.testing.assert_allclose(est.mean[j], mean, rtol=1e-5)
         np.testing.assert_allclose(
-            est.variance[j], np.average((x[sel] - mean) ** 2, weights=wts[sel], axis=0),
-            rtol=1e-4)
+            est.variance[j], np.average((x[sel] - mean) ** 2, weights=wts[sel], axis=0), rtol=1e-4
+        )
         np.testing.assert_allclose(est.mean_uni[j], x[sel].mean(0), rtol=1e-5)
         np.testing.assert_allclose(est.variance_uni[j], x[sel].var(0), rtol=1e-4)
         assert est.count[j] == sel.sum()
     assert est.count[3] == 0 and est.weight[3] == 0
     # Tags outside [0, K) (padding) are ignored by every component.
     tags = np.concatenate([comp, [-1] * 3 + [k] * 4])
-    padded = reestimate(np.concatenate([x, x[:7] + 50.0]), tags,
-                        np.concatenate([wts, np.zeros(7)]), k, var_floor=1e-8)
+    padded = reestimate(
+        np.concatenate([x, x[:7] + 50.0]),
+        tags,
+        np.concatenate([wts, np.zeros(7)]),
+        k,
+        var_floor=1e-8,
+    )
     for field in ("weight", "mean", "variance", "mean_uni", "variance_uni", "count"):
         np.testing.assert_allclose(getattr(padded, field), getattr(est, field), rtol=1e-5)
     # A lone sample has zero spread: the variance floor applies.
@@ -289,10 +301,12 @@ def test_kl_update_accepts_a_sample_set_that_represents_its_component():
     b = float(res.blend[0])
     assert b > 0.99 and res.blend[1] == 0 and res.blend[2] == 0
     new = res.gmm
-    np.testing.assert_allclose(new.means[0, :2], (1 - b) * g.means[0, :2] + b * x.mean(0),
-                               rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(new.variances[0, :2],
-                               (1 - b) * g.variances[0, :2] + b * x.var(0), rtol=1e-4)
+    np.testing.assert_allclose(
+        new.means[0, :2], (1 - b) * g.means[0, :2] + b * x.mean(0), rtol=1e-4, atol=1e-5
+    )
+    np.testing.assert_allclose(
+        new.variances[0, :2], (1 - b) * g.variances[0, :2] + b * x.var(0), rtol=1e-4
+    )
     # Parent block and the components without samples are untouched.
     np.testing.assert_array_equal(new.means[:, 2], g.means[:, 2])
     np.testing.assert_array_equal(new.variances[:, 2], g.variances[:, 2])
@@ -413,28 +427,48 @@ def _bad_cases():
         (lambda: condition(g, np.zeros(2), (0, 0)), "observed_dims: indices must be distinct"),
         (lambda: condition(g, np.zeros(2), (0,)), "x_obs: expected shape"),
         (lambda: sample_conditional(g, key, np.zeros(4), (0,)), "x_obs: expected shape"),
-        (lambda: kl_diag(np.zeros(2), np.ones(2), np.zeros(3), np.ones(3)),
-         "mean_g: expected shape"),
-        (lambda: kl_diag(np.zeros(2), np.zeros(2), np.zeros(2), np.ones(2)),
-         "var_f: expected positive"),
-        (lambda: kl_diag(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.ones(2)),
-         "one common shape"),
-        (lambda: kl_full(np.zeros(2), np.eye(2), np.zeros(2), -np.eye(2)),
-         "cov_g: expected a symmetric positive-definite"),
-        (lambda: kl_full(np.zeros(2), np.array([[1.0, 0.5], [0.0, 1.0]]), np.zeros(2), np.eye(2)),
-         "cov_f: expected a symmetric"),
+        (
+            lambda: kl_diag(np.zeros(2), np.ones(2), np.zeros(3), np.ones(3)),
+            "mean_g: expected shape",
+        ),
+        (
+            lambda: kl_diag(np.zeros(2), np.zeros(2), np.zeros(2), np.ones(2)),
+            "var_f: expected positive",
+        ),
+        (
+            lambda: kl_diag(np.zeros((2, 2)), np.ones((2, 2)), np.zeros(2), np.ones(2)),
+            "one common shape",
+        ),
+        (
+            lambda: kl_full(np.zeros(2), np.eye(2), np.zeros(2), -np.eye(2)),
+            "cov_g: expected a symmetric positive-definite",
+        ),
+        (
+            lambda: kl_full(
+                np.zeros(2), np.array([[1.0, 0.5], [0.0, 1.0]]), np.zeros(2), np.eye(2)
+            ),
+            "cov_f: expected a symmetric",
+        ),
         (lambda: gaussian_entropy(np.ones((2, 3))), "cov: expected shape"),
-        (lambda: reestimate(x2, np.zeros(5, int), -np.ones(5), 2),
-         "sample_weights: expected non-negative"),
-        (lambda: reestimate(x2, np.zeros(5, int), np.zeros(5), 2),
-         "sample_weights: expected a positive sum"),
+        (
+            lambda: reestimate(x2, np.zeros(5, int), -np.ones(5), 2),
+            "sample_weights: expected non-negative",
+        ),
+        (
+            lambda: reestimate(x2, np.zeros(5, int), np.zeros(5), 2),
+            "sample_weights: expected a positive sum",
+        ),
         (lambda: reestimate(x2, np.zeros(4, int), np.ones(5), 2), "component: expected shape"),
         (lambda: reestimate(x2, np.zeros(5, int), np.ones(5), 0), "num_components: expected"),
-        (lambda: reestimate(x2, np.zeros(5, int), np.ones(5), 2, var_floor=0.0),
-         "var_floor: expected a positive"),
+        (
+            lambda: reestimate(x2, np.zeros(5, int), np.ones(5), 2, var_floor=0.0),
+            "var_floor: expected a positive",
+        ),
         (lambda: kl_update(g, x2, np.zeros(5, int), np.ones(5)), "samples: expected shape"),
-        (lambda: kl_update(g, x2, np.zeros(5, int), np.ones(5), dims=(0, 4)),
-         "dims: indices must be < D"),
+        (
+            lambda: kl_update(g, x2, np.zeros(5, int), np.ones(5), dims=(0, 4)),
+            "dims: indices must be < D",
+        ),
         (lambda: prune(g, 1.0), "threshold: expected a number in"),
         (lambda: prune(g, -0.1), "threshold: expected a non-negative"),
     ]

@@ -20,12 +20,18 @@ def _blobs(centres, scales, n_per, seed):
 
 
 DATASETS = {
-    "separated": lambda: _blobs([[0, 0], [6, 1], [-3, 7]], [[1, 0.5], [0.7, 1.2], [0.5, 0.5]],
-                                120, 0),
-    "overlapping": lambda: _blobs([[0, 0], [1.2, 0.4], [-0.5, 1.0]],
-                                  [[1, 0.8], [0.6, 1.0], [0.9, 0.4]], 150, 1),
-    "three_d": lambda: _blobs([[0, 0, 0], [3, -2, 1], [1, 4, -3], [-4, 1, 2]],
-                              [[1, 1, 0.5], [0.5, 1, 1], [1, 0.3, 1], [0.8, 0.8, 0.8]], 80, 2),
+    "separated": lambda: _blobs(
+        [[0, 0], [6, 1], [-3, 7]], [[1, 0.5], [0.7, 1.2], [0.5, 0.5]], 120, 0
+    ),
+    "overlapping": lambda: _blobs(
+        [[0, 0], [1.2, 0.4], [-0.5, 1.0]], [[1, 0.8], [0.6, 1.0], [0.9, 0.4]], 150, 1
+    ),
+    "three_d": lambda: _blobs(
+        [[0, 0, 0], [3, -2, 1], [1, 4, -3], [-4, 1, 2]],
+        [[1, 1, 0.5], [0.5, 1, 1], [1, 0.3, 1], [0.8, 0.8, 0.8]],
+        80,
+        2,
+    ),
 }
 
 
@@ -38,16 +44,23 @@ def test_em_log_likelihood_matches_sklearn(name):
     gmm, res = fit_em(x, k, jax.random.key(0), init_means=init, max_iter=300, tol=1e-4)
     # The same start for scikit-learn: given means, equal weights, the data variance.
     sk = GaussianMixture(
-        k, covariance_type="diag", means_init=init, weights_init=np.full(k, 1.0 / k),
-        precisions_init=np.tile(1.0 / x.var(axis=0), (k, 1)), reg_covar=1e-6, tol=1e-4,
-        max_iter=300, random_state=0,
+        k,
+        covariance_type="diag",
+        means_init=init,
+        weights_init=np.full(k, 1.0 / k),
+        precisions_init=np.tile(1.0 / x.var(axis=0), (k, 1)),
+        reg_covar=1e-6,
+        tol=1e-4,
+        max_iter=300,
+        random_state=0,
     ).fit(x)
     ref = sk.score(x)
     assert bool(res.converged) and sk.converged_
     # Required: within 1%; with the same start the runs agree far closer (float32 rounding).
     assert abs(float(res.log_likelihood) - ref) < 1e-3 * abs(ref)
-    np.testing.assert_allclose(float(jnp.mean(log_prob(gmm, x))), float(res.log_likelihood),
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        float(jnp.mean(log_prob(gmm, x))), float(res.log_likelihood), rtol=1e-5
+    )
     if name == "separated":
         order = np.argsort(np.asarray(gmm.means[:, 0]))
         sk_order = np.argsort(sk.means_[:, 0])
@@ -93,10 +106,12 @@ def test_vmap_over_padded_datasets_matches_a_loop():
         np.testing.assert_allclose(batched.variances[i], one.variances, rtol=1e-3)
     # k-means++ seeding under vmap: the same as seeding each padded dataset alone.
     seeded = jax.vmap(lambda xi, wi, key: kmeans_plus_plus(xi, 3, key, sample_weights=wi))(
-        x, w, keys)
+        x, w, keys
+    )
     for i in range(2):
-        np.testing.assert_array_equal(seeded[i],
-                                      kmeans_plus_plus(x[i], 3, keys[i], sample_weights=w[i]))
+        np.testing.assert_array_equal(
+            seeded[i], kmeans_plus_plus(x[i], 3, keys[i], sample_weights=w[i])
+        )
 
 
 def test_kmeans_plus_plus_picks_data_rows_covering_every_cluster():
@@ -142,10 +157,14 @@ def _bad_cases():
         (lambda: fit_em(np.full((6, 2), np.nan), 2, key), "x: contains NaN"),
         (lambda: fit_em(x[0], 2, key), "x: expected shape"),
         (lambda: fit_em(x, 2, key, sample_weights=np.ones(5)), "sample_weights: expected shape"),
-        (lambda: fit_em(x, 2, key, sample_weights=-np.ones(6)),
-         "sample_weights: expected non-negative"),
-        (lambda: fit_em(x, 2, key, sample_weights=np.eye(6)[0]),
-         "sample_weights: expected at least k = 2 rows"),
+        (
+            lambda: fit_em(x, 2, key, sample_weights=-np.ones(6)),
+            "sample_weights: expected non-negative",
+        ),
+        (
+            lambda: fit_em(x, 2, key, sample_weights=np.eye(6)[0]),
+            "sample_weights: expected at least k = 2 rows",
+        ),
         (lambda: fit_em(x, 2, key, init_means=np.zeros((3, 2))), "init_means: expected shape"),
         (lambda: fit_em(x, 2, key, max_iter=0), "max_iter: expected an integer >= 1"),
         (lambda: fit_em(x, 2, key, tol=-1.0), "tol: expected a non-negative"),

@@ -54,8 +54,11 @@ def banded_hmm(seed, num_states, num_steps, width=3):
 def path_score(log_pi, log_a, log_lik, path):
     path = np.asarray(path)
     steps = np.arange(1, len(path))
-    return (log_pi[path[0]] + log_lik[0, path[0]]
-            + np.sum(log_a[path[:-1], path[1:]] + log_lik[steps, path[1:]]))
+    return (
+        log_pi[path[0]]
+        + log_lik[0, path[0]]
+        + np.sum(log_a[path[:-1], path[1:]] + log_lik[steps, path[1:]])
+    )
 
 
 def brute_force(log_pi, log_a, log_lik):
@@ -109,8 +112,13 @@ def test_equals_brute_force_on_tiny_hmms(seed, schedule):
     for length in (6, 4, 1):
         path, score = brute_force(log_pi, log_a, log_lik[:length])
         for transitions in forms:
-            out = max_sum(*as32(log_pi), transitions, jnp.asarray(log_lik, jnp.float32),
-                          length=length, schedule=schedule)
+            out = max_sum(
+                *as32(log_pi),
+                transitions,
+                jnp.asarray(log_lik, jnp.float32),
+                length=length,
+                schedule=schedule,
+            )
             np.testing.assert_array_equal(out.path[:length], path)
             np.testing.assert_array_equal(out.path[length:], hmm.PADDING)
             np.testing.assert_allclose(out.log_score, score, rtol=RTOL, atol=ATOL)
@@ -123,8 +131,10 @@ def test_matches_dynamax_hmmlearn_and_numpy(seed, num_states, num_steps):
     out = max_sum(*as32(log_pi, log_a, log_lik))
     ref_path, ref_score, _ = numpy_beam_viterbi(log_pi, log_a, log_lik)
     dyn_path = hmm_posterior_mode(
-        jnp.exp(jnp.asarray(log_pi, jnp.float32)), jnp.exp(jnp.asarray(log_a, jnp.float32)),
-        jnp.asarray(log_lik, jnp.float32))
+        jnp.exp(jnp.asarray(log_pi, jnp.float32)),
+        jnp.exp(jnp.asarray(log_a, jnp.float32)),
+        jnp.asarray(log_lik, jnp.float32),
+    )
     hl_score, hl_path = _hmmc.viterbi(np.exp(log_pi), np.exp(log_a), log_lik)
     np.testing.assert_array_equal(out.path, ref_path)
     np.testing.assert_array_equal(out.path, dyn_path)
@@ -206,8 +216,10 @@ def test_threaded_shards_equal_one_call(threads):
     def traced(log_likelihood):  # tracers: one call, same result
         return max_sum_batch(*as32(log_pi, log_a), log_likelihood, lengths, threads=threads).path
 
-    np.testing.assert_array_equal(traced(jnp.asarray(log_lik, jnp.float32)),
-                                  max_sum_batch(*as32(log_pi, log_a, log_lik), lengths).path)
+    np.testing.assert_array_equal(
+        traced(jnp.asarray(log_lik, jnp.float32)),
+        max_sum_batch(*as32(log_pi, log_a, log_lik), lengths).path,
+    )
 
 
 def test_batch_with_pruning_matches_numpy_beam_reference_dense_and_sparse():
@@ -218,11 +230,13 @@ def test_batch_with_pruning_matches_numpy_beam_reference_dense_and_sparse():
     forms = (log_a, SparseTransitions.from_dense(log_a))
     for prune in (0.0, 0.05):
         for transitions in forms:
-            batch = max_sum_batch(*as32(log_pi), transitions, jnp.asarray(log_lik, jnp.float32),
-                                  lengths, prune=prune)
+            batch = max_sum_batch(
+                *as32(log_pi), transitions, jnp.asarray(log_lik, jnp.float32), lengths, prune=prune
+            )
             for n, length in enumerate(lengths):
                 ref_path, ref_score, ref_visited = numpy_beam_viterbi(
-                    log_pi, log_a, log_lik[n, :length], prune)
+                    log_pi, log_a, log_lik[n, :length], prune
+                )
                 np.testing.assert_array_equal(batch.path[n, :length], ref_path)
                 np.testing.assert_array_equal(batch.visited[n, :length], ref_visited)
                 assert not np.asarray(batch.visited[n, length:]).any()
@@ -248,7 +262,8 @@ def test_batch_minor_decoding_equals_single_calls_and_numpy_beam_reference(num_s
             for field in ("path", "log_score", "visited", "visited_fraction"):
                 np.testing.assert_array_equal(getattr(batch, field)[n], getattr(one, field))
             ref_path, ref_score, ref_visited = numpy_beam_viterbi(
-                log_pi, log_a, log_lik[n, :length], prune)
+                log_pi, log_a, log_lik[n, :length], prune
+            )
             np.testing.assert_array_equal(batch.visited[n, :length], ref_visited)
             if np.isfinite(ref_score):
                 np.testing.assert_array_equal(batch.path[n, :length], ref_path)
@@ -292,8 +307,9 @@ def test_pruning_matches_numpy_beam_reference_and_never_beats_exact():
         np.testing.assert_array_equal(out.visited, ref_visited)
         np.testing.assert_allclose(out.log_score, ref_score, rtol=RTOL)
         # the score is the true joint log-probability of the returned path, and <= exact
-        np.testing.assert_allclose(out.log_score, path_score(log_pi, log_a, log_lik, out.path),
-                                   rtol=RTOL)
+        np.testing.assert_allclose(
+            out.log_score, path_score(log_pi, log_a, log_lik, out.path), rtol=RTOL
+        )
         assert out.log_score <= exact.log_score + 1e-5
         np.testing.assert_allclose(out.visited_fraction, ref_visited.mean(), rtol=1e-6)
         fractions.append(float(out.visited_fraction))
@@ -339,8 +355,9 @@ def test_works_inside_user_jit_with_traced_prune():
         return max_sum(log_pi, log_a, log_lik, prune=prune).log_score
 
     for prune in (0.0, 0.3):
-        np.testing.assert_allclose(score(prune), max_sum(log_pi, log_a, log_lik, prune=prune)
-                                   .log_score, rtol=1e-6)
+        np.testing.assert_allclose(
+            score(prune), max_sum(log_pi, log_a, log_lik, prune=prune).log_score, rtol=1e-6
+        )
 
 
 def test_repeated_calls_with_new_data_do_not_retrace(trace_counter):
@@ -368,16 +385,18 @@ def test_estimate_transitions_against_hand_counts():
     np.testing.assert_array_equal(est.transition_counts, raw)
     np.testing.assert_array_equal(est.initial_counts, initial)
     np.testing.assert_allclose(np.exp(est.log_initial), initial / 3, rtol=1e-6)
-    np.testing.assert_allclose(np.exp(est.log_transition[:2]), [[0, .5, .5, 0], [0, .5, .5, 0]],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        np.exp(est.log_transition[:2]), [[0, 0.5, 0.5, 0], [0, 0.5, 0.5, 0]], rtol=1e-6
+    )
     # states 2 and 3 are never left: absorbing rows
     absorbing = np.where(np.eye(4)[2:] > 0, 0.0, -np.inf)
     np.testing.assert_array_equal(est.log_transition[2:], absorbing)
 
     add_one = estimate_transitions(sequences, 4, smoothing="add_one")
     np.testing.assert_array_equal(add_one.transition_counts, raw + 1)
-    np.testing.assert_allclose(np.exp(add_one.log_transition),
-                               (raw + 1) / (raw + 1).sum(1)[:, None], rtol=1e-6)
+    np.testing.assert_allclose(
+        np.exp(add_one.log_transition), (raw + 1) / (raw + 1).sum(1)[:, None], rtol=1e-6
+    )
     np.testing.assert_allclose(np.exp(add_one.log_initial), (initial + 1) / 7, rtol=1e-6)
 
     paper = estimate_transitions(sequences, 4, smoothing="empty_state", empty_state=3)
@@ -385,8 +404,9 @@ def test_estimate_transitions_against_hand_counts():
     expected[:, 3] += 1
     expected[3, :] += 1
     np.testing.assert_array_equal(paper.transition_counts, expected)
-    np.testing.assert_allclose(np.exp(paper.log_transition), expected / expected.sum(1)[:, None],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        np.exp(paper.log_transition), expected / expected.sum(1)[:, None], rtol=1e-6
+    )
     np.testing.assert_array_equal(paper.initial_counts, initial)
 
 
@@ -434,8 +454,12 @@ def test_bad_inputs_raise_named_value_errors():
     for change, message in cases:
         args = {**base, **change}
         with pytest.raises(ValueError, match=message):
-            max_sum(args.pop("log_initial"), args.pop("log_transition"),
-                    args.pop("log_likelihood"), **args)
+            max_sum(
+                args.pop("log_initial"),
+                args.pop("log_transition"),
+                args.pop("log_likelihood"),
+                **args,
+            )
     bad_sparse = SparseTransitions(jnp.array([[0], [1], [3]], jnp.int32), jnp.zeros((3, 1)))
     with pytest.raises(ValueError, match="log_transition.predecessors: expected indices"):
         max_sum(log_pi, bad_sparse, log_lik)

@@ -93,8 +93,9 @@ def test_gaussian_fit_cholesky_linear_solver():
     y = 1.5 * np.exp(-0.5 * ((t - 1.2) / 0.8) ** 2) + 0.03 * rng.standard_normal(60)
     starts = np.array([[1.0, 0.0, 1.0], [2.0, 2.0, 1.5]])
     res = multistart_least_squares(gaussian, starts, _f32(t, y), linear_solver="cholesky")
-    ref = least_squares(lambda p: p[0] * np.exp(-0.5 * ((t - p[1]) / p[2]) ** 2) - y,
-                        starts[0], **TIGHT)
+    ref = least_squares(
+        lambda p: p[0] * np.exp(-0.5 * ((t - p[1]) / p[2]) ** 2) - y, starts[0], **TIGHT
+    )
     np.testing.assert_allclose(np.abs(res.best_value), np.abs(ref.x), rtol=2e-4, atol=2e-4)
     np.testing.assert_allclose(res.best_cost, ref.cost, rtol=1e-4)
 
@@ -114,8 +115,7 @@ def test_bounded_solution_on_a_bound():
 def test_bounded_solution_strictly_inside_and_one_sided():
     t, y = _decay_data()
     lower, upper = np.array([0.0, 0.0, -np.inf]), np.array([np.inf, 3.0, 2.0])
-    res = multistart_least_squares(decay, DECAY_STARTS[:2], _f32(t, y), lower=lower,
-                                   upper=upper)
+    res = multistart_least_squares(decay, DECAY_STARTS[:2], _f32(t, y), lower=lower, upper=upper)
     ref = least_squares(decay_np, DECAY_STARTS[0], args=(t, y), **TIGHT)  # unconstrained
     assert np.all(ref.x > lower) and np.all(ref.x < upper)
     np.testing.assert_allclose(res.best_value, ref.x, rtol=2e-4, atol=2e-4)
@@ -143,8 +143,9 @@ def test_bounded_linear_least_squares_matches_lsq_linear(num_params):
     a, b = rng.standard_normal((30, num_params)), 2 * rng.standard_normal(30)
     lower, upper = np.full(num_params, -0.3), np.full(num_params, 0.3)
     ref = lsq_linear(a, b, bounds=(lower, upper), tol=1e-12)
-    res = multistart_least_squares(linear, np.zeros((1, num_params)), _f32(a, b), lower=lower,
-                                   upper=upper)
+    res = multistart_least_squares(
+        linear, np.zeros((1, num_params)), _f32(a, b), lower=lower, upper=upper
+    )
     active = np.isclose(ref.x, lower) | np.isclose(ref.x, upper)
     assert 0 < active.sum() < num_params
     value = np.asarray(res.best_value)
@@ -155,8 +156,10 @@ def test_bounded_linear_least_squares_matches_lsq_linear(num_params):
 
 
 def _arm_scipy(target):
-    sols = [least_squares(arm, s, args=(target, np), bounds=(JOINT_LO, JOINT_HI), **TIGHT)
-            for s in ARM_STARTS]
+    sols = [
+        least_squares(arm, s, args=(target, np), bounds=(JOINT_LO, JOINT_HI), **TIGHT)
+        for s in ARM_STARTS
+    ]
     return min(sols, key=lambda r: r.cost)
 
 
@@ -165,8 +168,15 @@ def _arm_scipy(target):
 @pytest.mark.parametrize("target", [(1.2, 1.4), (-0.4, 1.1), (-2.5, -1.2), (-2.63, 0.11)])
 def test_three_link_planar_ik_with_joint_limits(target):
     target = np.array(target)
-    res = multistart_least_squares(arm, ARM_STARTS, jnp.asarray(target, jnp.float32),
-                                   lower=JOINT_LO, upper=JOINT_HI, rtol=1e-6, atol=1e-7)
+    res = multistart_least_squares(
+        arm,
+        ARM_STARTS,
+        jnp.asarray(target, jnp.float32),
+        lower=JOINT_LO,
+        upper=JOINT_HI,
+        rtol=1e-6,
+        atol=1e-7,
+    )
     ref = _arm_scipy(target)
     value = np.asarray(res.best_value)
     assert np.all(value >= JOINT_LO) and np.all(value <= JOINT_HI)
@@ -203,8 +213,7 @@ def test_vmap_over_problems_equals_loop():
     batched = jax.vmap(lambda t, y: multistart_least_squares(decay, DECAY_STARTS, (t, y)))(ts, ys)
     for i in range(3):
         single = multistart_least_squares(decay, DECAY_STARTS, (ts[i], ys[i]))
-        np.testing.assert_allclose(batched.best_value[i], single.best_value, rtol=1e-5,
-                                   atol=1e-5)
+        np.testing.assert_allclose(batched.best_value[i], single.best_value, rtol=1e-5, atol=1e-5)
         np.testing.assert_array_equal(batched.best_index[i], single.best_index)
 
 
@@ -298,8 +307,9 @@ def test_gradient_through_the_solution_matches_scipy_finite_differences():
 
     jac, grad_cost = jax.jacfwd(best)(1.0)  # forward mode; the bounded test uses reverse
     h = 1e-4
-    sols = [least_squares(decay_np, DECAY_STARTS[0], args=(t, s * y), **TIGHT)
-            for s in (1 + h, 1 - h)]
+    sols = [
+        least_squares(decay_np, DECAY_STARTS[0], args=(t, s * y), **TIGHT) for s in (1 + h, 1 - h)
+    ]
     fd = (sols[0].x - sols[1].x) / (2 * h)
     np.testing.assert_allclose(jac, fd, rtol=2e-3, atol=2e-3)
     np.testing.assert_allclose(grad_cost, (sols[0].cost - sols[1].cost) / (2 * h), rtol=2e-3)
@@ -316,8 +326,10 @@ def test_bounded_gradient_zero_on_active_bound():
 
     jac = jax.jacrev(best)(1.0)
     h = 1e-4
-    sols = [least_squares(decay_np, starts[0], args=(t, s * y), bounds=(lower, upper), **TIGHT)
-            for s in (1 + h, 1 - h)]
+    sols = [
+        least_squares(decay_np, starts[0], args=(t, s * y), bounds=(lower, upper), **TIGHT)
+        for s in (1 + h, 1 - h)
+    ]
     fd = (sols[0].x - sols[1].x) / (2 * h)
     assert float(jac[1]) == 0.0
     np.testing.assert_allclose(jac, fd, rtol=2e-3, atol=2e-3)
@@ -357,5 +369,6 @@ def test_bad_input(kwargs, match):
     t, y = _decay_data()
     call = {"residual_fn": decay, "starts": DECAY_STARTS[:1], "args": _f32(t, y), **kwargs}
     with pytest.raises(ValueError, match=match):
-        multistart_least_squares(call.pop("residual_fn"), call.pop("starts"), call.pop("args"),
-                                 **call)
+        multistart_least_squares(
+            call.pop("residual_fn"), call.pop("starts"), call.pop("args"), **call
+        )

@@ -21,11 +21,13 @@ def test_fit_matches_sklearn_up_to_sign():
     ours = fit_pca(x, 4)
     ref = SkPCA(n_components=4, svd_solver="full").fit(x)
     signs = np.sign(np.sum(np.asarray(ours.components) * ref.components_, axis=1))
-    np.testing.assert_allclose(np.asarray(ours.components) * signs[:, None], ref.components_,
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        np.asarray(ours.components) * signs[:, None], ref.components_, atol=1e-4
+    )
     np.testing.assert_allclose(ours.explained_variance, ref.explained_variance_, rtol=1e-4)
-    np.testing.assert_allclose(ours.explained_variance_ratio, ref.explained_variance_ratio_,
-                               rtol=1e-4)
+    np.testing.assert_allclose(
+        ours.explained_variance_ratio, ref.explained_variance_ratio_, rtol=1e-4
+    )
     np.testing.assert_allclose(ours.project(x) * signs, ref.transform(x), rtol=1e-3, atol=1e-3)
 
 
@@ -33,8 +35,9 @@ def test_components_orthonormal_and_signs_deterministic():
     x = _correlated_data(seed=1)
     pca = fit_pca(x)
     np.testing.assert_allclose(pca.components @ pca.components.T, np.eye(6), atol=1e-5)
-    pivots = np.take_along_axis(np.asarray(pca.components),
-                                np.argmax(np.abs(pca.components), axis=1)[:, None], axis=1)
+    pivots = np.take_along_axis(
+        np.asarray(pca.components), np.argmax(np.abs(pca.components), axis=1)[:, None], axis=1
+    )
     assert np.all(pivots > 0)
 
 
@@ -44,8 +47,9 @@ def test_full_rank_reconstruction_is_exact_and_truncated_matches_sklearn():
     np.testing.assert_allclose(full.reconstruct(full.project(x)), x, atol=1e-4)
     ours = fit_pca(x, 2)
     ref = SkPCA(n_components=2, svd_solver="full").fit(x)
-    np.testing.assert_allclose(ours.reconstruct(ours.project(x)),
-                               ref.inverse_transform(ref.transform(x)), atol=1e-3)
+    np.testing.assert_allclose(
+        ours.reconstruct(ours.project(x)), ref.inverse_transform(ref.transform(x)), atol=1e-3
+    )
 
 
 @pytest.mark.parametrize("fraction", [0.5, 0.8, 0.94, 0.99])

@@ -16,9 +16,9 @@ import jaxlib
 import numpy as np
 import pytest
 
+from jaxpose.io.block_video import read_block_video
 from jaxpose.methods import assembly as ap
 from jaxpose.methods.assembly import store
-from jaxpose.io.block_video import read_block_video
 from jaxpose.synth import VideoConfig, build_video, save_video
 
 # the demo's compiled programs (tests/conftest.py); scoring a video: a slow test

@@ -98,9 +98,7 @@ def test_padding_rows_are_not_drawn():
     one = boxes_from_layout({3: P(0.0, 0.0, 0.0, 0)})
     padded = boxes_from_layout({3: P(0.0, 0.0, 0.0, 0)}, max_blocks=3)
     assert padded.present.tolist() == [True, False, False]
-    np.testing.assert_allclose(
-        _centred(padded, SHAPE).rgb, _centred(one, SHAPE).rgb, atol=1e-6
-    )
+    np.testing.assert_allclose(_centred(padded, SHAPE).rgb, _centred(one, SHAPE).rgb, atol=1e-6)
 
 
 def test_bad_input_is_rejected():

@@ -88,8 +88,9 @@ def _check_settings(settings: Any) -> ParserSettings:
     check_probability("settings.min_saturation", settings.min_saturation)
     check_int("settings.num_rotations", settings.num_rotations, minimum=1)
     if not isinstance(settings.coarse_to_fine, bool):
-        raise ValueError(f"settings.coarse_to_fine: expected a bool, got "
-                         f"{settings.coarse_to_fine!r}")
+        raise ValueError(
+            f"settings.coarse_to_fine: expected a bool, got {settings.coarse_to_fine!r}"
+        )
     if not isinstance(settings.parallax, bool):
         raise ValueError(f"settings.parallax: expected a bool, got {settings.parallax!r}")
     check_int("settings.plane_seed", settings.plane_seed, minimum=0)

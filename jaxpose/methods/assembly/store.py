@@ -43,13 +43,13 @@ import numpy as np
 from jaxpose._atomic import atomic_savez, atomic_write
 from jaxpose.assembly.state import AssemblyState
 from jaxpose.assembly.state_space import StateSpace
+from jaxpose.io.block_video import BlockVideoFolder, read_block_video
 from jaxpose.methods.assembly import (
     SCORER_VERSION,
     AssemblyModel,
     VideoScores,
     score_modalities,
 )
-from jaxpose.io.block_video import BlockVideoFolder, read_block_video
 
 __all__ = [
     "LOG_LIK_RTOL",
