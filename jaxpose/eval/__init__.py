@@ -6,3 +6,23 @@ Submodules:
                       edge and state levels, per video and macro-averaged over videos (paper 003
                       sec. 6.1).
 """
+
+from jaxpose.eval.assembly_metrics import (
+    LEVELS,
+    METRICS,
+    Counts,
+    annotated_states,
+    frame_counts,
+    macro_average,
+    video_metrics,
+)
+
+__all__ = [
+    "LEVELS",
+    "METRICS",
+    "Counts",
+    "annotated_states",
+    "frame_counts",
+    "macro_average",
+    "video_metrics",
+]

@@ -92,7 +92,15 @@ from jaxtyping import Bool, Int
 from jaxpose.assembly.blocks import BlockType
 from jaxpose.assembly.state import AssemblyState
 
-__all__ = ["LEVELS", "METRICS", "Counts", "frame_counts", "video_metrics", "macro_average"]
+__all__ = [
+    "LEVELS",
+    "METRICS",
+    "Counts",
+    "frame_counts",
+    "video_metrics",
+    "macro_average",
+    "annotated_states",
+]
 
 #: The three levels of granularity of sec. 6.1, finest first.
 LEVELS: tuple[str, ...] = ("state", "edge", "block")
