@@ -111,26 +111,28 @@ def test_check_rng():
 
 
 def test_atomic_savez(tmp_path, monkeypatch):
-    from jaxpose import _io
+    from jaxpose import _atomic
 
-    path = _io.atomic_savez(tmp_path / "a.npz", {"x": np.arange(3)})
+    path = _atomic.atomic_savez(tmp_path / "a.npz", {"x": np.arange(3)})
     np.testing.assert_array_equal(np.load(path)["x"], np.arange(3))
-    monkeypatch.setattr(_io.np, "savez_compressed", lambda *a, **k: (_ for _ in ()).throw(OSError))
+    monkeypatch.setattr(
+        _atomic.np, "savez_compressed", lambda *a, **k: (_ for _ in ()).throw(OSError)
+    )
     with pytest.raises(OSError):
-        _io.atomic_savez(tmp_path / "a.npz", {"x": np.zeros(2)})
+        _atomic.atomic_savez(tmp_path / "a.npz", {"x": np.zeros(2)})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz"]
     np.testing.assert_array_equal(np.load(path)["x"], np.arange(3))
 
 
 def test_staged_folder(tmp_path):
-    from jaxpose import _io
+    from jaxpose import _atomic
 
-    with _io.staged_folder(tmp_path / "done") as staging:
+    with _atomic.staged_folder(tmp_path / "done") as staging:
         (staging / "a.txt").write_text("x")
     assert (tmp_path / "done" / "a.txt").read_text() == "x"
-    with pytest.raises(RuntimeError), _io.staged_folder(tmp_path / "failed") as staging:
+    with pytest.raises(RuntimeError), _atomic.staged_folder(tmp_path / "failed") as staging:
         (staging / "a.txt").write_text("x")
         raise RuntimeError
     assert sorted(p.name for p in tmp_path.iterdir()) == ["done"]
     with pytest.raises(ValueError, match="out: .* already exists"):
-        _io.check_new_folder("out", tmp_path / "done")
+        _atomic.check_new_folder("out", tmp_path / "done")

@@ -18,6 +18,7 @@ def test_help_lists_demo(capsys):
     assert "demo" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 @pytest.mark.xdist_group("assembly_programs")  # runs the parser: share its compiled programs
 def test_demo_runs_every_landed_system_on_its_scene(capsys):
     assert cli.main(["demo"]) == 0

@@ -7,6 +7,7 @@ import pytest
 from jaxpose import cli
 
 
+@pytest.mark.slow
 @pytest.mark.xdist_group("assembly_programs")  # with the parser's tests (tests/conftest.py)
 def test_demo_decodes_the_tower(tmp_path, capsys):
     out, report = tmp_path / "overlays", tmp_path / "parse.json"

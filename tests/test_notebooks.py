@@ -22,6 +22,7 @@ def test_there_are_notebooks():
     assert NOTEBOOKS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "path",
     [pytest.param(p, id=p.name, marks=_marks(p.name)) for p in NOTEBOOKS],

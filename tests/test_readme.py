@@ -22,7 +22,8 @@ def _param(index: int, code: str):
     return pytest.param(code, id=f"block{index}")
 
 
-def test_the_readme_has_a_quickstart_for_the_parser_and_the_engines():
+def test_the_readme_is_a_short_guide_with_a_quickstart_for_the_parser_and_the_engines():
+    assert len(README.read_text().splitlines()) <= 150
     assert len(BLOCKS) >= 2
     assert any("AssemblyModel" in code for code in BLOCKS)
 

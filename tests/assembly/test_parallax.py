@@ -118,6 +118,7 @@ def _frame(state, pose):
     return rgb, height, np.zeros(blocks.shape, bool), np.array([[xs.mean(), ys.mean()]])
 
 
+@pytest.mark.slow
 def test_parallax_keeps_a_tall_tower_off_axis_from_losing_to_a_shifted_top():
     """A four-level tower far from the optical axis: eq. 7's single rigid motion explains the
     depth frame better with the top brick one stud off (the Table 1 failure); moving each

@@ -182,6 +182,7 @@ def _template(boxes):
     return res.render_parts([boxes], res.grid_size_px(boxes), "rgb")[0]
 
 
+@pytest.mark.slow
 def test_an_extra_sub_part_pays_unless_it_can_hide_under_a_hand():
     """A hypothesis with a sub-part that the frame does not show: on the bare table it costs its
     whole template energy (eq. 2); under an occluder large enough to cover it, nothing."""
@@ -216,6 +217,7 @@ def _cover(boxes, pose):
     return inside & template[np.clip(row, 0, len(template) - 1), np.clip(col, 0, len(template) - 1)]
 
 
+@pytest.mark.slow
 def test_lazy_occluders_score_as_registering_every_sub_part_at_every_occluder(monkeypatch):
     """Occluder gains are registered only where an assignment bounded by their cap (0) would
     use them: every hypothesis scores as the best of every choice of distinct places (segments,

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 _CASES = """
 import json
 from benchmarks.assembly.parsing import seen_split
-from jaxpose.assembly.state import EMPTY, EdgeLabel, connect
+from jaxpose.assembly import EMPTY, EdgeLabel, connect
 
 R2, G2, B2, Y2 = range(4)
 ON_TOP = EdgeLabel(0, 0)

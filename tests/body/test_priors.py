@@ -232,6 +232,7 @@ def test_component_ellipsoids_match_numpy(shipped):
             np.testing.assert_allclose(ell.cov[k], np.cov(wrist[sel].T), atol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.requires_data
 def test_fit_command_reproduces_the_shipped_priors_on_a_subsample(tmp_path, shipped_file, capsys):
     k = int(shipped_file["k"])

@@ -15,7 +15,7 @@ from jaxpose.synth.blocks import build_video, save_video
 
 # The demo's settings, in its xdist group: one worker compiles the registration programs of them
 # all (tests/conftest.py).
-pytestmark = pytest.mark.xdist_group("assembly_programs")
+pytestmark = [pytest.mark.xdist_group("assembly_programs"), pytest.mark.slow]
 SHORT = VideoConfig(hold_frames=(4, 4), reach_frames=1)
 SETTINGS = ap.QUICK_SETTINGS
 
