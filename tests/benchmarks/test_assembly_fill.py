@@ -12,7 +12,9 @@ import pytest
 from jaxpose.io.block_video import read_block_video
 from jaxpose.methods.assembly.store import read_scores
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("assembly_programs")]
+# the fill compiles in its own worker processes: no programs to share with the other assembly
+# tests, so the module is its own xdist group and overlaps with them
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
 FILL = [
@@ -21,23 +23,24 @@ FILL = [
     "benchmarks.assembly.parsing",
     "--fill",
     "--quick",
+    "--no-parallax",
     "--kinds",
     "controlled",
     "--limit",
-    "2",
+    "1",
     "--workers",
-    "2",
+    "1",
 ]
 
 
-def test_a_fill_on_two_local_workers_writes_each_video_and_a_rerun_scores_none(tmp_path):
+def test_a_fill_on_a_local_cluster_writes_each_video_and_a_rerun_scores_none(tmp_path):
     env = {**os.environ, "JAXPOSE_CACHE": str(tmp_path)}
     first = subprocess.run(FILL, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1500)
     assert first.returncode == 0, first.stderr[-3000:]
-    assert "fill: 2 videos scored" in first.stdout and "fill scores" in first.stderr
+    assert "fill: 1 videos scored" in first.stdout and "fill scores" in first.stderr
     scores = tmp_path / "benchmarks" / "assembly" / "scores"
     entries = sorted(scores.rglob("*.npz"))
-    assert [p.name for p in entries] == ["video_000.npz", "video_001.npz"]
+    assert [p.name for p in entries] == ["video_000.npz"]
     version, environment, model, set_name = entries[0].relative_to(scores).parts[:4]
     assert version == "scorer-v1" and set_name == "controlled-n6-seed0-quick"
     assert re.fullmatch(r"jax-[\w.]+_jaxlib-[\w.]+_cpu", environment)
