@@ -95,7 +95,7 @@ def _old_entries(old: Path, quick: bool):
     for controlled sets, the full child model for child sets; ``parsing.py``)."""
     from benchmarks.assembly import parsing
 
-    setup = parsing.prepare(quick=quick, parallax=True)
+    setup = parsing.prepare(parsing.size_of(quick), parallax=True)
     entries = []
     for path in sorted(old.glob("*/*/*.npz")):
         set_name = path.parent.name

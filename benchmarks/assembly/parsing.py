@@ -54,7 +54,8 @@ any decode at any G. Each video's scores are cached as soon as they are computed
 (``_scores.py``), so an interrupted run resumes where it stopped (``register_s_per_keyframe``
 is from the timings stored with the scores, whichever run computed them).
 ``python -m benchmarks.assembly.parsing --kinds controlled`` runs Table 1 alone; ``--limit N``
-decodes only the first N videos of each table; ``--fill`` only fills the score cache on a dask
+decodes only the first N videos of each table; ``--quick`` and ``--smoke`` take smaller sets
+(:data:`SIZES`); ``--fill`` only fills the score cache on a dask
 cluster (:func:`fill_scores`: by default a local one of one single-threaded worker per core,
 or ``--scheduler ADDRESS``) before a run that decodes them all from the cache.
 """
@@ -97,8 +98,14 @@ from jaxpose.methods.assembly.store import ScoreKey
 from jaxpose.synth.block_scripts import state_sequence, video_plan
 
 CONTROLLED_SEED, CHILD_SEED = 0, 1
-FULL = {"controlled": 30, "child": 72, "child_sequences": 145, "num_rotations": 25}
-QUICK = {"controlled": 6, "child": 6, "child_sequences": 12, "num_rotations": 8}
+#: Set sizes by name: the protocol (``full``), ``--quick`` (minutes of scoring) and ``--smoke``
+#: (the smallest run through every step of the harness, one short controlled video: its tests).
+#: The quick and smoke sets film every state for a shorter time (``_videos.video_set``).
+SIZES = {
+    "full": {"controlled": 30, "child": 72, "child_sequences": 145, "num_rotations": 25},
+    "quick": {"controlled": 6, "child": 6, "child_sequences": 12, "num_rotations": 8},
+    "smoke": {"controlled": 1, "child": 2, "child_sequences": 3, "num_rotations": 8},
+}
 #: Pruning coefficients of the Fig. 8 sweep. Eq. 2 log-likelihoods are sums over whole images
 #: (hundreds to thousands of nats between states), so the informative G are tiny:
 #: log G = -690 nats at 1e-300.
@@ -120,17 +127,29 @@ class Setup(NamedTuple):
     table1_model: AssemblyModel  #: the same without transition smoothing (Table 1)
 
 
+def _size(size) -> str:
+    if size not in SIZES:  # before any video set is written
+        raise ValueError(f"size: expected one of {sorted(SIZES)}, got {size!r}")
+    return size
+
+
+def size_of(quick: bool) -> str:
+    """The name in :data:`SIZES` of the suite's ``run(quick)``."""
+    return "quick" if quick else "full"
+
+
 def _check_parallax(parallax) -> None:
     if not isinstance(parallax, bool):  # before any video set is written
         raise ValueError(f"parallax: expected a bool, got {parallax!r}")
 
 
 @functools.cache
-def prepare(quick: bool, parallax: bool) -> Setup:
-    """Write the sets if missing, and train the models that score them (module docstring);
-    once per process (the suite's parts share it)."""
+def prepare(size: str, parallax: bool) -> Setup:
+    """Write the sets of ``size`` (a key of :data:`SIZES`) if missing, and train the models
+    that score them (module docstring); once per process (the suite's parts share it)."""
     _check_parallax(parallax)
-    size = QUICK if quick else FULL
+    quick = _size(size) != "full"
+    size = SIZES[size]
     # registration compiles once per (grid size, template and segment capacity, channels):
     # keep the compiled code beside the cached scores, for resumed runs and the other table
     jax.config.update("jax_compilation_cache_dir", str(cache_root() / "xla"))
@@ -190,7 +209,7 @@ def _client(workers: int | None, scheduler: str | None):
 
 def fill_scores(
     *,
-    quick: bool = False,
+    size: str = "full",
     parallax: bool = True,
     kinds: tuple[str, ...] = ("controlled", "child"),
     limit: int | None = None,
@@ -209,8 +228,7 @@ def fill_scores(
     the video sets' folders (the same ``$JAXPOSE_CACHE``) and should run single-threaded XLA
     (:data:`SINGLE_THREADED_XLA`).
     """
-    _check_parallax(parallax)
-    setup = prepare(quick, parallax)
+    setup = prepare(size, parallax)
     work = []
     if "controlled" in kinds:
         work += [(setup.table1_model, f) for f in setup.controlled[:limit]]
@@ -353,8 +371,10 @@ def run(
     kinds: tuple[str, ...] = ("controlled", "child"),
     limit: int | None = None,
     parallax: bool = True,
+    size: str | None = None,
 ) -> dict:
-    """Tables 1-2 and the Fig. 8 sweep (module docstring).
+    """Tables 1-2 and the Fig. 8 sweep (module docstring) on the sets of ``size`` (a key of
+    :data:`SIZES`; default ``"quick"`` with ``quick``, else ``"full"``).
 
     ``kinds`` selects the tables; ``limit`` decodes and scores only the first ``limit`` videos
     of each (a partial table, e.g. from the videos already in the score cache; training is
@@ -368,8 +388,9 @@ def run(
         if kind not in ("controlled", "child"):
             raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
     _check_parallax(parallax)
+    size = _size(size_of(quick) if size is None else size)
     start = time.perf_counter()
-    controlled, child, scripts, settings, key, full, table1_model = prepare(quick, parallax)
+    controlled, child, scripts, settings, key, full, table1_model = prepare(size, parallax)
     union = full.space
     evaluated = {"controlled": controlled[:limit], "child": child[:limit]}
 
@@ -466,7 +487,11 @@ if __name__ == "__main__":
     from jaxpose._atomic import write_json_atomic
 
     cli = argparse.ArgumentParser(description="Tables 1-2 and Fig. 8 of paper 003 alone.")
-    cli.add_argument("--quick", action="store_true")
+    sizes = cli.add_mutually_exclusive_group()
+    sizes.add_argument("--quick", action="store_const", dest="size", const="quick",
+                       help=f"the quick sets {SIZES['quick']}")  # fmt: skip
+    sizes.add_argument("--smoke", action="store_const", dest="size", const="smoke",
+                       help=f"the smallest sets {SIZES['smoke']}")  # fmt: skip
     cli.add_argument("--kinds", nargs="+", default=["controlled", "child"],
                      choices=["controlled", "child"])  # fmt: skip
     cli.add_argument("--limit", type=int, help="decode only the first LIMIT videos of each kind")
@@ -494,13 +519,13 @@ if __name__ == "__main__":
     )
     options = cli.parse_args()
     if options.fill:
-        computed = fill_scores(quick=options.quick, parallax=options.parallax,
+        computed = fill_scores(size=options.size or "full", parallax=options.parallax,
                                kinds=tuple(options.kinds), limit=options.limit,
                                workers=options.workers, scheduler=options.scheduler)  # fmt: skip
         print(f"fill: {computed} videos scored")
         raise SystemExit(0)
-    out = run(quick=options.quick, kinds=tuple(options.kinds), limit=options.limit,
-              parallax=options.parallax)  # fmt: skip
+    out = run(kinds=tuple(options.kinds), limit=options.limit, parallax=options.parallax,
+              size=options.size or "full")  # fmt: skip
     print(json.dumps(out, indent=2))
     if options.json:
         write_json_atomic(Path(options.json), out, sort_keys=True)

@@ -17,7 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from benchmarks.assembly import _scores
-from benchmarks.assembly.parsing import prepare
+from benchmarks.assembly.parsing import prepare, size_of
 from jaxpose.methods.assembly.store import LOG_LIK_RTOL, POSE_ATOL, read_scores, reproduce
 
 #: Videos per set, keyframes per video, states per keyframe re-scored.
@@ -35,7 +35,7 @@ def _spread(items: list, count: int) -> list:
 def run(quick: bool = False) -> dict:
     """``{"reproduce": {"passed", "tolerance", "videos": [...]}}`` (module docstring)."""
     sample = QUICK_SAMPLE if quick else SAMPLE
-    setup = prepare(quick, True)
+    setup = prepare(size_of(quick), True)
     sets = (
         ("controlled", setup.table1_model, setup.controlled),
         ("child", setup.full, setup.child),

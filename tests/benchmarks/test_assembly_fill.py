@@ -1,5 +1,6 @@
-"""The parsing benchmark's score fill on dask (``python -m benchmarks.assembly.parsing --fill``),
-through a subprocess (tests import only jaxpose, never benchmarks/)."""
+"""The parsing benchmark's score fill on dask (``python -m benchmarks.assembly.parsing --fill``)
+of the smoke set (one short controlled video), through a subprocess (tests import only jaxpose,
+never benchmarks/)."""
 
 import os
 import re
@@ -22,12 +23,10 @@ FILL = [
     "-m",
     "benchmarks.assembly.parsing",
     "--fill",
-    "--quick",
+    "--smoke",
     "--no-parallax",
     "--kinds",
     "controlled",
-    "--limit",
-    "1",
     "--workers",
     "1",
 ]
@@ -42,7 +41,7 @@ def test_a_fill_on_a_local_cluster_writes_each_video_and_a_rerun_scores_none(tmp
     entries = sorted(scores.rglob("*.npz"))
     assert [p.name for p in entries] == ["video_000.npz"]
     version, environment, model, set_name = entries[0].relative_to(scores).parts[:4]
-    assert version == "scorer-v1" and set_name == "controlled-n6-seed0-quick"
+    assert version == "scorer-v1" and set_name == "controlled-n1-seed0-quick"
     assert re.fullmatch(r"jax-[\w.]+_jaxlib-[\w.]+_cpu", environment)
     assert re.fullmatch(r"[0-9a-f]{16}", model)
     assert not list(tmp_path.rglob("*.tmp"))
