@@ -2,12 +2,17 @@
 
 Tests run in float32, the library default. Hypothesis profiles keep property tests quick on 2 CPUs.
 
-One persistent compilation cache serves the whole run: the controller creates it before the
-xdist workers start, and they and the notebook kernels they launch inherit it through
-``JAX_COMPILATION_CACHE_DIR``. A program that several tests compile in different processes (the
-assembly registration programs of the demo, the parser tests and the notebook, say) is then
-compiled once per run, not once per process. It is removed when the run ends; a cache dir given
-by the environment is used as it is and kept.
+One persistent compilation cache serves every run: ``$JAXPOSE_CACHE/xla-tests`` (default
+``~/.cache/jaxpose/xla-tests``), or ``JAX_COMPILATION_CACHE_DIR`` when the environment sets it.
+The controller sets it before the xdist workers start, and they and the notebook kernels they
+launch inherit it. A program that several tests compile in different processes (the assembly
+registration programs of the parser tests and the notebook, say) is compiled once per run, not
+once per process, and a later run (the ``-m "not slow"`` development loop) loads what an earlier
+one compiled instead of compiling it again: most of a cold run is XLA compilation. Every program
+is kept, however short its compilation (the many small programs of the property tests add up),
+and the cache is capped at 1 GiB (JAX drops the least recently used programs). A cached
+program is the one XLA would compile: the key holds the program, the compile options, the XLA
+flags and the jax and jaxlib versions.
 
 Distribution over xdist workers (``--dist loadgroup``, the README test command): each module is one
 work unit, so its module fixtures and the programs its tests compile are made in one worker, not
@@ -21,16 +26,16 @@ they are skipped with one reason that says how to get it; with ``JAXPOSE_REQUIRE
 missing data root fails them instead, so a run can never pass by skipping them.
 """
 
-import atexit
 import os
-import shutil
-import tempfile
+from collections import Counter
+from pathlib import Path
 
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
-    _run_cache = tempfile.mkdtemp(prefix="jaxpose-tests-xla-")
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = _run_cache
-    atexit.register(shutil.rmtree, _run_cache, ignore_errors=True)
+    _cache_base = os.environ.get("JAXPOSE_CACHE") or Path.home() / ".cache" / "jaxpose"
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(Path(_cache_base) / "xla-tests")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2**30))
 
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
@@ -64,8 +69,16 @@ def _missing_data_root() -> str | None:
     return None
 
 
+def _group(item) -> str:
+    mark = item.get_closest_marker("xdist_group")
+    return mark.kwargs.get("name", mark.args[0] if mark.args else "")
+
+
 def pytest_collection_modifyitems(items):
     """A test with no ``xdist_group`` mark joins its module's group (one work unit per module).
+    Groups run longest first: xdist hands out work units in collection order, so a long unit
+    handed out last would run alone while the other worker idles. A unit's length is not known
+    before it runs; its count of ``slow`` tests stands in for it (stable order otherwise).
     Without a data root, ``requires_data`` tests get a skip mark (reported at the test), unless
     ``JAXPOSE_REQUIRE_DATA=1``: then :func:`pytest_runtest_setup` fails them."""
     missing = None
@@ -76,6 +89,8 @@ def pytest_collection_modifyitems(items):
             missing = missing or _missing_data_root()
             if missing and os.environ.get("JAXPOSE_REQUIRE_DATA") != "1":
                 item.add_marker(pytest.mark.skip(reason=NO_DATA_REASON))
+    slow = Counter(_group(item) for item in items if item.get_closest_marker("slow"))
+    items.sort(key=lambda item: -slow[_group(item)])
 
 
 @pytest.hookimpl(tryfirst=True)
