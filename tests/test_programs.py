@@ -24,6 +24,7 @@ def test_map_count_grows_with_a_compiled_program():
     assert map_count() > before
 
 
+@pytest.mark.slow
 @linux
 def test_programs_are_dropped_only_above_the_threshold():
     traces = []

@@ -54,6 +54,7 @@ def test_layers_composite_to_the_canonical_template(modality):
     np.testing.assert_allclose(layers.origin[0], footprint_centroid_px(boxes), atol=1e-5)
 
 
+@pytest.mark.slow
 def test_no_shift_on_the_axis_or_for_one_level():
     """With ``tau - R o`` at the principal point, or for a one-level sub-part anywhere, the
     layered residual is eq. 7's rigid residual of the canonical template."""
@@ -78,6 +79,7 @@ def test_no_shift_on_the_axis_or_for_one_level():
         np.testing.assert_allclose(ours, plain, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_residual_gradient_matches_finite_differences():
     """Gradients through the layer shifts and the composite (the Jacobian the solver uses):
     smooth layers and image, so central differences are accurate in float32, to 1% in the
@@ -136,6 +138,7 @@ def test_parallax_keeps_a_tall_tower_off_axis_from_losing_to_a_shifted_top():
         assert np.all(ours.log_lik[1:] < ours.log_lik[0]), modality
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("modality", ["rgb", "depth"])
 def test_composite_passes_reach_the_layered_models_minimum(modality):
     """register(parallax=...) solves eq. 7 with the layers composited at the pass's first pose

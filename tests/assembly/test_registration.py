@@ -61,6 +61,7 @@ def test_recovers_a_known_planar_pose(templates):
     assert np.linalg.norm(pose[1:] - TRUE_POSE[1:]) < 0.5
 
 
+@pytest.mark.slow
 def test_coarse_level_maps_the_pose_and_both_searches_agree(templates):
     """The coarse level's block means put the template's optimum at x_c = (x - 1/2) / 2: its
     residual is smallest at the mapped true pose; with and without the coarse level the
@@ -317,6 +318,7 @@ def test_a_template_off_the_image_pays_as_on_the_bare_table():
     np.testing.assert_allclose(np.asarray(result.pose[0, 0, 1:]), far[0], atol=1e-3)
 
 
+@pytest.mark.slow
 def test_a_sub_part_cannot_hide_off_the_image_beside_a_hand():
     """An occluder at the top border too thin to cover the sub-part: sliding the template past
     the border no longer hides it, so the extra sub-part pays most of its energy."""
@@ -332,6 +334,7 @@ def test_a_sub_part_cannot_hide_off_the_image_beside_a_hand():
     assert -0.5 * energy - 1e-6 * energy <= gap <= -0.25 * energy
 
 
+@pytest.mark.slow
 def test_scorer_equals_registering_each_hypothesis_on_its_own():
     """Distinct sub-parts registered once, grouped by grid size, give every hypothesis the
     score, segments and poses of registering its own sub-parts alone (eq. 2 by hand)."""

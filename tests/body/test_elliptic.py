@@ -219,6 +219,7 @@ def test_from_joints_recovers_the_sizes():
                                    err_msg=name)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_fit_recovers_known_states():
     rng = np.random.default_rng(6)
     true = _subject()

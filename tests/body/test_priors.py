@@ -124,6 +124,7 @@ def test_edge_conditionals_match_a_float64_reference(shipped, test_split):
         np.testing.assert_allclose(got[:, e], via, rtol=1e-4, atol=2e-3)
 
 
+@pytest.mark.slow
 def test_correlated_modes_need_the_conditional_model():
     train, test = _two_mode_bodies(1, 1000), _two_mode_bodies(2, 400)
     table, fitted = select_k(

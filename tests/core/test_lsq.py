@@ -297,6 +297,7 @@ def test_no_retrace_for_new_data_of_the_same_shape():
 
 
 # ---- implicit-adjoint gradients ------------------------------------------------------------
+@pytest.mark.slow
 def test_gradient_through_the_solution_matches_scipy_finite_differences():
     t, y = _decay_data()
 

@@ -315,6 +315,7 @@ def test_bad_per_video():
 # ----------------------------------------------------------------------------- annotated states
 
 
+@pytest.mark.slow
 def test_annotated_states_are_the_written_videos_states(tmp_path):
     from jaxpose.eval.assembly_metrics import annotated_states
     from jaxpose.io.block_video import read_block_video

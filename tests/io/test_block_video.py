@@ -121,6 +121,7 @@ def test_nothing_half_written(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_write_block_videos_index(tmp_path):
     config = scripts.VideoConfig(hold_frames=(4, 4), reach_frames=1)
     out = B.write_block_videos(tmp_path / "set", "controlled", 2, seed=4, config=config)

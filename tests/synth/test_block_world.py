@@ -147,6 +147,7 @@ def _replay(video):
         assert video.frame_states[t - 1] == k and video.frame_states[t] == k + 1
 
 
+@pytest.mark.slow
 def test_controlled_video_ground_truth(controlled):
     v = controlled
     assert v.rgb.shape[1:] == (240, 320, 3) and v.rgb.dtype == np.uint8
@@ -166,6 +167,7 @@ def test_controlled_video_ground_truth(controlled):
     assert np.max(np.abs(np.diff(cents, axis=0))) < 3.0
 
 
+@pytest.mark.slow
 def test_child_video_ground_truth(child):
     _replay(child)
     for k, f in enumerate(child.keyframes):
@@ -175,6 +177,7 @@ def test_child_video_ground_truth(child):
     assert np.isnan(child.depth_mm).any()
 
 
+@pytest.mark.slow
 def test_determinism(controlled):
     again = B.build_video("tower", "controlled", 3, config=FAST)
     np.testing.assert_array_equal(again.rgb, controlled.rgb)
@@ -182,6 +185,7 @@ def test_determinism(controlled):
     assert again.ground_truth() == controlled.ground_truth()
 
 
+@pytest.mark.slow
 def test_state_sequence_is_the_video_ground_truth(child):
     # the script-only sequence equals the rendered video's states, for the same arguments
     seed = child.meta["seed"]

@@ -24,6 +24,7 @@ def scene(walk):
     return people.render_scene(walk, "40:46:3", seed=7, options=SMALL)
 
 
+@pytest.mark.slow
 def test_shapes_and_meta(scene):
     assert scene.rgb.shape == (4, 2, 120, 160, 3) and scene.rgb.dtype == np.uint8
     assert scene.masks.shape == scene.labels.shape == (4, 2, 120, 160)
@@ -35,6 +36,7 @@ def test_shapes_and_meta(scene):
     assert len(set(scene.meta["appearance"]["backgrounds"])) == 4
 
 
+@pytest.mark.slow
 def test_joints_2d_are_the_projections_of_joints_3d(scene):
     joints = scene.ground_truth["joints_3d"].astype(np.float64)
     for v, camera in enumerate(scene.cameras):
@@ -46,6 +48,7 @@ def test_joints_2d_are_the_projections_of_joints_3d(scene):
                                    rtol=1e-5)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_interior_joints_fall_on_the_silhouette(scene):
     """Joints lie inside the body, so their projections are on its silhouette in every view."""
     index = [JOINT_INDEX[n] for n in INTERIOR]
@@ -59,6 +62,7 @@ def test_interior_joints_fall_on_the_silhouette(scene):
     assert np.mean(on) >= 0.97
 
 
+@pytest.mark.slow
 def test_silhouette_differs_from_the_background_plate(scene):
     """Outside the silhouette the image is the plate (up to sensor noise, blur, light drift)."""
     for v in range(4):
@@ -69,11 +73,13 @@ def test_silhouette_differs_from_the_background_plate(scene):
             assert scene.masks[v, f].mean() > 0.02
 
 
+@pytest.mark.slow
 def test_labels_cover_exactly_the_silhouette(scene):
     np.testing.assert_array_equal(scene.labels >= 0, scene.masks)
     assert scene.labels.max() <= people.BACKPACK_LABEL
 
 
+@pytest.mark.slow
 def test_deterministic_for_a_seed(walk, scene):
     again = people.render_scene(walk, "40:46:3", seed=7, options=SMALL)
     np.testing.assert_array_equal(again.rgb, scene.rgb)
