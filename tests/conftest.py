@@ -9,10 +9,11 @@ launch inherit it. A program that several tests compile in different processes (
 registration programs of the parser tests and the notebook, say) is compiled once per run, not
 once per process, and a later run (the ``-m "not slow"`` development loop) loads what an earlier
 one compiled instead of compiling it again: most of a cold run is XLA compilation. Every program
-is kept, however short its compilation (the many small programs of the property tests add up),
-and the cache is capped at 1 GiB (JAX drops the least recently used programs). A cached
-program is the one XLA would compile: the key holds the program, the compile options, the XLA
-flags and the jax and jaxlib versions.
+is kept, however short its compilation (the many small programs of the property tests add up).
+A cached program is the one XLA would compile: the key holds the program, the compile options,
+the XLA flags and the jax and jaxlib versions. The folder may be deleted at any time. It has no
+size cap: JAX's cap (``jax_compilation_cache_max_size``) rescans the whole folder, thousands
+of entries, under one lock shared by the workers at every write.
 
 Distribution over xdist workers (``--dist loadgroup``, the README test command): each module is one
 work unit, so its module fixtures and the programs its tests compile are made in one worker, not
@@ -35,7 +36,6 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     _cache_base = os.environ.get("JAXPOSE_CACHE") or Path.home() / ".cache" / "jaxpose"
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(Path(_cache_base) / "xla-tests")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
-os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2**30))
 
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402

@@ -15,7 +15,8 @@ px/mm: ``u`` to the right (image columns), ``v`` down (image rows); the camera i
 degrees about x, which mirrors y. :func:`footprint_centroid_px` is the area-weighted centre of
 the projected faces, the reference point on which registration centres its templates.
 
-Public API: ``BlockBoxes``, ``boxes_from_layout``, ``footprint_centroid_px``.
+Public API: ``BlockBoxes``, ``boxes_from_layout``, ``footprint_centroid_px``,
+``rotational_symmetry``.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from jaxpose.assembly.blocks import LIBRARY, BlockType, check_library
 from jaxpose.assembly.lattice import BlockPlacement
 from jaxpose.assembly.rig import CAMERA_HEIGHT_MM, FOCAL_PX
 
-__all__ = ["BlockBoxes", "boxes_from_layout", "footprint_centroid_px"]
+__all__ = ["BlockBoxes", "boxes_from_layout", "footprint_centroid_px", "rotational_symmetry"]
 
 
 class BlockBoxes(NamedTuple):
@@ -149,3 +150,72 @@ def footprint_centroid_px(
     area = jnp.where(boxes.present, 4 * boxes.half_size_mm.prod(-1) * s**2, 0.0)
     uv = boxes.centre_mm * jnp.array([1.0, -1.0]) * s[:, None]
     return (area[:, None] * uv).sum(0) / area.sum()
+
+
+def rotational_symmetry(
+    boxes: BlockBoxes,
+    *,
+    focal_px: float = FOCAL_PX,
+    camera_height_mm: float = CAMERA_HEIGHT_MM,
+    tol_px: float = 1e-2,
+) -> int:
+    """Order ``k`` (1, 2 or 4) of the template's symmetry: the turns by ``2 pi / k`` about the
+    footprint centroid that map the projected top faces onto themselves.
+
+    Eq. 7 rotates a sub-part's template about :func:`footprint_centroid_px`, so poses whose
+    angles differ by a multiple of ``2 pi / k`` register the same template to the same pixels:
+    a lone square brick has ``k = 4``, a lone 2x4 brick ``k = 2``. The faces are compared by
+    their projected corners (within ``tol_px``), height and colour, hidden faces included; the
+    stud lattice's quarter turns are the only candidates.
+
+    Args:
+        boxes: a sub-part's top faces (:func:`boxes_from_layout`).
+        focal_px, camera_height_mm: the overhead camera (the rig's by default).
+        tol_px: how far a turned corner may land from a corner of the same face, px.
+
+    Returns:
+        4, 2 or 1 (a host int).
+    """
+    boxes = _check_boxes(boxes)
+    check_positive("tol_px", tol_px)
+    faces = boxes
+    keep = np.asarray(faces.present, bool)
+    top = np.asarray(faces.top_mm, np.float64)[keep]
+    colour = np.asarray(faces.colour, np.float64)[keep]
+    scale = focal_px / (camera_height_mm - top)
+    signs = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], np.float64)
+    angle = np.asarray(faces.angle, np.float64)[keep]
+    rotation = np.stack(
+        [
+            np.stack([np.cos(angle), -np.sin(angle)], -1),
+            np.stack([np.sin(angle), np.cos(angle)], -1),
+        ],
+        -2,
+    )  # (B, 2, 2)
+    half = np.asarray(faces.half_size_mm, np.float64)[keep]
+    corners_mm = np.asarray(faces.centre_mm, np.float64)[keep][:, None] + np.einsum(
+        "bij,bkj->bki", rotation, signs * half[:, None]
+    )
+    corners = corners_mm * np.array([1.0, -1.0]) * scale[:, None, None]  # (B, 4, 2) px
+    centroid = np.asarray(footprint_centroid_px(boxes, focal_px=focal_px,
+                                                camera_height_mm=camera_height_mm))  # fmt: skip
+    corners -= centroid
+
+    def maps_onto_itself(quarter_turns: int) -> bool:
+        c, s = (
+            np.round(np.cos(quarter_turns * np.pi / 2)),
+            np.round(np.sin(quarter_turns * np.pi / 2)),
+        )
+        turned = corners @ np.array([[c, s], [-s, c]])
+        # corner-set distance of every turned face to every face: (B, B)
+        gaps = np.abs(turned[:, None, :, None] - corners[None, :, None, :]).max(-1).min(-1).max(-1)
+        same = (
+            (gaps <= tol_px)
+            & np.isclose(top[:, None], top[None, :], atol=1e-3)
+            & np.all(np.isclose(colour[:, None], colour[None, :], atol=1e-3), -1)
+        )
+        return bool(np.all(same.any(1)))
+
+    if maps_onto_itself(1):
+        return 4
+    return 2 if maps_onto_itself(2) else 1

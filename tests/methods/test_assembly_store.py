@@ -215,6 +215,30 @@ def test_reproduction_passes_on_untouched_scores_and_flags_a_perturbed_one(tiny)
     assert log_lik.stored == pytest.approx(log_lik.fresh * (1 + 1e-4), rel=1e-5)
 
 
+def test_a_turn_by_a_symmetry_of_the_template_is_the_same_pose(tiny):
+    model, folder, scores = tiny
+    last = len(scores["rgb"].frames) - 1
+    s = int(np.flatnonzero(scores["rgb"].scored[last])[-1])  # always in the sample
+    orders = store.symmetry_orders(model.space.states[s], model.space.library)
+    assert orders.max() > 1  # the tower's sub-parts are stacks that a half turn maps onto itself
+    c = int(np.argmax(orders))
+    period = 2 * np.pi / orders[c]
+
+    def turned(angle):
+        poses = [list(row) for row in scores["rgb"].poses]
+        poses[last][s] = poses[last][s].copy()
+        poses[last][s][c, 0] += angle
+        return {**scores, "rgb": scores["rgb"]._replace(poses=poses)}
+
+    for angle in (period, -2 * period):
+        assert store.reproduce(model, folder, turned(angle), keyframes=2, states=3).passed
+    bad = store.reproduce(model, folder, turned(period / 2), keyframes=2, states=3)
+    frame = int(scores["rgb"].frames[last])
+    assert [(m.modality, m.frame, m.state, m.field) for m in bad.mismatches] == [
+        ("rgb", frame, s, "pose")
+    ]
+
+
 def test_migration_moves_reproduced_entries_and_refuses_stale_ones(tiny, tmp_path):
     model, folder, scores = tiny
     old = tmp_path / "old" / "0123456789ab" / "controlled-n1-seed0" / "video_000.npz"

@@ -22,7 +22,8 @@ no pickle is ever loaded. Because the version is bumped by hand, a change that a
 without a bump would be trusted; :func:`reproduce` catches that by re-scoring a sample of
 stored (keyframe, state) pairs with the current code, within float32 tolerance:
 log-likelihoods within a relative :data:`LOG_LIK_RTOL` and every pose coordinate within
-:data:`POSE_ATOL` (px for the translations, rad for the angle). :func:`migrate` moves stored
+:data:`POSE_ATOL` (px for the translations, rad for the angle, modulo the turns that map the
+sub-part's template onto itself: :func:`symmetry_orders`). :func:`migrate` moves stored
 scores to their key only after that check passes on them.
 """
 
@@ -41,7 +42,8 @@ import jaxlib
 import numpy as np
 
 from jaxpose._atomic import atomic_savez, atomic_write
-from jaxpose.assembly.state import AssemblyState
+from jaxpose.assembly.boxes import boxes_from_layout, rotational_symmetry
+from jaxpose.assembly.state import AssemblyState, layout
 from jaxpose.assembly.state_space import StateSpace
 from jaxpose.io.block_video import BlockVideoFolder, read_block_video
 from jaxpose.methods.assembly import (
@@ -65,6 +67,7 @@ __all__ = [
     "reproduce",
     "scores_from_arrays",
     "scores_to_arrays",
+    "symmetry_orders",
     "write_scores",
 ]
 
@@ -290,16 +293,31 @@ def _evenly(items: Sequence, count: int) -> list:
     return [items[i] for i in np.linspace(0, len(items) - 1, count).round().astype(int)]
 
 
-def _pose_mismatch(stored: np.ndarray, fresh: np.ndarray) -> tuple[float, float] | None:
+def symmetry_orders(state: AssemblyState, library) -> np.ndarray:
+    """``(C,)`` order of each sub-part's template symmetry (1, 2 or 4; ``layout`` order, as
+    the poses): :func:`jaxpose.assembly.boxes.rotational_symmetry`."""
+    return np.array(
+        [rotational_symmetry(boxes_from_layout(part, library)) for part in layout(state)], int
+    )
+
+
+def _pose_mismatch(
+    stored: np.ndarray, fresh: np.ndarray, orders: np.ndarray
+) -> tuple[float, float] | None:
     """The (stored, fresh) coordinate that differs most if beyond :data:`POSE_ATOL` (NaN
-    matches NaN only), else None."""
+    matches NaN only), else None. Sub-part ``c``'s angles are compared modulo
+    ``2 pi / orders[c]``: a turn by a symmetry of its template registers the same template to
+    the same pixels (eq. 7), so two runs may land on either of those equal minima."""
     stored, fresh = np.asarray(stored, np.float64), np.asarray(fresh, np.float64)
     if stored.shape != fresh.shape:
         return (math.nan, math.nan)
     nan = np.isnan(stored) | np.isnan(fresh)
-    gap = np.where(
-        nan, np.where(np.isnan(stored) == np.isnan(fresh), 0.0, np.inf), np.abs(stored - fresh)
-    )
+    gap = np.abs(stored - fresh)
+    if gap.size:
+        period = 2 * np.pi / np.asarray(orders, np.float64)
+        turn = fresh[:, 0] - stored[:, 0]
+        gap[:, 0] = np.abs((turn + period / 2) % period - period / 2)
+    gap = np.where(nan, np.where(np.isnan(stored) == np.isnan(fresh), 0.0, np.inf), gap)
     if gap.size == 0 or gap.max() <= POSE_ATOL:
         return None
     worst = np.unravel_index(np.argmax(gap), gap.shape)
@@ -353,6 +371,7 @@ def reproduce(
             restricted, view, modalities, frames="keyframes", reachable_only=False
         )
         pairs += len(chosen)
+        orders = {s: symmetry_orders(model.space.states[s], model.space.library) for s in chosen}
         for s in chosen:
             i = space.index(model.space.states[s])
             for modality in modalities:
@@ -360,7 +379,7 @@ def reproduce(
                 a, b = float(old.log_lik[t, s]), float(new.log_lik[0, i])
                 if not _log_lik_matches(a, b):
                     mismatches.append(Mismatch(modality, frame, s, "log_lik", a, b))
-                pose = _pose_mismatch(old.poses[t][s], new.poses[0][i])
+                pose = _pose_mismatch(old.poses[t][s], new.poses[0][i], orders[s])
                 if pose is not None:
                     mismatches.append(Mismatch(modality, frame, s, "pose", *pose))
     return Reproduction(str(folder.root), pairs, tuple(mismatches))
