@@ -149,16 +149,18 @@ def prepare(size: str, parallax: bool) -> Setup:
     that score them (module docstring); once per process (the suite's parts share it)."""
     _check_parallax(parallax)
     quick = _size(size) != "full"
-    size = SIZES[size]
+    counts = SIZES[size]
     # registration compiles once per (grid size, template and segment capacity, channels):
     # keep the compiled code beside the cached scores, for resumed runs and the other table
     jax.config.update("jax_compilation_cache_dir", str(cache_root() / "xla"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    controlled = open_set(video_set("controlled", size["controlled"], CONTROLLED_SEED, quick=quick))
-    child = open_set(video_set("child", size["child"], CHILD_SEED, quick=quick))
-    plans = [video_plan(i, CHILD_SEED) for i in range(size["child"], size["child_sequences"])]
+    controlled = open_set(
+        video_set("controlled", counts["controlled"], CONTROLLED_SEED, quick=quick)
+    )
+    child = open_set(video_set("child", counts["child"], CHILD_SEED, quick=quick))
+    plans = [video_plan(i, CHILD_SEED) for i in range(counts["child"], counts["child_sequences"])]
     scripts = [state_sequence(target, "child", seed) for target, seed in plans]
-    settings = ParserSettings(num_rotations=size["num_rotations"], parallax=parallax)
+    settings = ParserSettings(num_rotations=counts["num_rotations"], parallax=parallax)
     key = jax.random.key(0)
     full = AssemblyModel.train(child, key, settings=settings, sequences=scripts)
     table1_model = AssemblyModel.train(
@@ -388,7 +390,7 @@ def run(
         if kind not in ("controlled", "child"):
             raise ValueError(f"kinds: expected 'controlled' and/or 'child', got {kind!r}")
     _check_parallax(parallax)
-    size = _size(size_of(quick) if size is None else size)
+    size = size_of(quick) if size is None else size
     start = time.perf_counter()
     controlled, child, scripts, settings, key, full, table1_model = prepare(size, parallax)
     union = full.space

@@ -178,44 +178,31 @@ def rotational_symmetry(
     """
     boxes = _check_boxes(boxes)
     check_positive("tol_px", tol_px)
-    faces = boxes
-    keep = np.asarray(faces.present, bool)
-    top = np.asarray(faces.top_mm, np.float64)[keep]
-    colour = np.asarray(faces.colour, np.float64)[keep]
-    scale = focal_px / (camera_height_mm - top)
+    keep = np.asarray(boxes.present, bool)
+    top = np.asarray(boxes.top_mm, np.float64)[keep]
+    colour = np.asarray(boxes.colour, np.float64)[keep]
+    angle = np.asarray(boxes.angle, np.float64)[keep]
+    half = np.asarray(boxes.half_size_mm, np.float64)[keep]
+    cos, sin = np.cos(angle)[:, None], np.sin(angle)[:, None]
     signs = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], np.float64)
-    angle = np.asarray(faces.angle, np.float64)[keep]
-    rotation = np.stack(
-        [
-            np.stack([np.cos(angle), -np.sin(angle)], -1),
-            np.stack([np.sin(angle), np.cos(angle)], -1),
-        ],
-        -2,
-    )  # (B, 2, 2)
-    half = np.asarray(faces.half_size_mm, np.float64)[keep]
-    corners_mm = np.asarray(faces.centre_mm, np.float64)[keep][:, None] + np.einsum(
-        "bij,bkj->bki", rotation, signs * half[:, None]
+    dx, dy = signs[None, :, 0] * half[:, :1], signs[None, :, 1] * half[:, 1:]  # (B, 4) block frame
+    corners_mm = np.asarray(boxes.centre_mm, np.float64)[keep][:, None] + np.stack(
+        [cos * dx - sin * dy, sin * dx + cos * dy], -1
     )
+    scale = focal_px / (camera_height_mm - top)
     corners = corners_mm * np.array([1.0, -1.0]) * scale[:, None, None]  # (B, 4, 2) px
-    centroid = np.asarray(footprint_centroid_px(boxes, focal_px=focal_px,
+    corners -= np.asarray(footprint_centroid_px(boxes, focal_px=focal_px,
                                                 camera_height_mm=camera_height_mm))  # fmt: skip
-    corners -= centroid
+    same_face = np.isclose(top[:, None], top[None, :], atol=1e-3) & np.all(
+        np.isclose(colour[:, None], colour[None, :], atol=1e-3), -1
+    )
 
-    def maps_onto_itself(quarter_turns: int) -> bool:
-        c, s = (
-            np.round(np.cos(quarter_turns * np.pi / 2)),
-            np.round(np.sin(quarter_turns * np.pi / 2)),
-        )
-        turned = corners @ np.array([[c, s], [-s, c]])
+    def maps_onto_itself(turned) -> bool:
         # corner-set distance of every turned face to every face: (B, B)
         gaps = np.abs(turned[:, None, :, None] - corners[None, :, None, :]).max(-1).min(-1).max(-1)
-        same = (
-            (gaps <= tol_px)
-            & np.isclose(top[:, None], top[None, :], atol=1e-3)
-            & np.all(np.isclose(colour[:, None], colour[None, :], atol=1e-3), -1)
-        )
-        return bool(np.all(same.any(1)))
+        return bool(np.all(((gaps <= tol_px) & same_face).any(1)))
 
-    if maps_onto_itself(1):
+    quarter = np.stack([-corners[..., 1], corners[..., 0]], -1)  # (u, v) -> (-v, u)
+    if maps_onto_itself(quarter):
         return 4
-    return 2 if maps_onto_itself(2) else 1
+    return 2 if maps_onto_itself(-corners) else 1

@@ -16,6 +16,7 @@ import jaxlib
 import numpy as np
 import pytest
 
+from jaxpose.assembly.boxes import rotational_symmetry
 from jaxpose.io.block_video import read_block_video
 from jaxpose.methods import assembly as ap
 from jaxpose.methods.assembly import store
@@ -219,7 +220,7 @@ def test_a_turn_by_a_symmetry_of_the_template_is_the_same_pose(tiny):
     model, folder, scores = tiny
     last = len(scores["rgb"].frames) - 1
     s = int(np.flatnonzero(scores["rgb"].scored[last])[-1])  # always in the sample
-    orders = store.symmetry_orders(model.space.states[s], model.space.library)
+    orders = np.array([rotational_symmetry(boxes) for boxes in model.hypotheses()[s]])
     assert orders.max() > 1  # the tower's sub-parts are stacks that a half turn maps onto itself
     c = int(np.argmax(orders))
     period = 2 * np.pi / orders[c]

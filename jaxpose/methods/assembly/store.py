@@ -23,8 +23,8 @@ without a bump would be trusted; :func:`reproduce` catches that by re-scoring a 
 stored (keyframe, state) pairs with the current code, within float32 tolerance:
 log-likelihoods within a relative :data:`LOG_LIK_RTOL` and every pose coordinate within
 :data:`POSE_ATOL` (px for the translations, rad for the angle, modulo the turns that map the
-sub-part's template onto itself: :func:`symmetry_orders`). :func:`migrate` moves stored
-scores to their key only after that check passes on them.
+sub-part's template onto itself: :func:`jaxpose.assembly.boxes.rotational_symmetry`).
+:func:`migrate` moves stored scores to their key only after that check passes on them.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ import jaxlib
 import numpy as np
 
 from jaxpose._atomic import atomic_savez, atomic_write
-from jaxpose.assembly.boxes import boxes_from_layout, rotational_symmetry
-from jaxpose.assembly.state import AssemblyState, layout
+from jaxpose.assembly.boxes import rotational_symmetry
+from jaxpose.assembly.state import AssemblyState
 from jaxpose.assembly.state_space import StateSpace
 from jaxpose.io.block_video import BlockVideoFolder, read_block_video
 from jaxpose.methods.assembly import (
@@ -67,7 +67,6 @@ __all__ = [
     "reproduce",
     "scores_from_arrays",
     "scores_to_arrays",
-    "symmetry_orders",
     "write_scores",
 ]
 
@@ -293,14 +292,6 @@ def _evenly(items: Sequence, count: int) -> list:
     return [items[i] for i in np.linspace(0, len(items) - 1, count).round().astype(int)]
 
 
-def symmetry_orders(state: AssemblyState, library) -> np.ndarray:
-    """``(C,)`` order of each sub-part's template symmetry (1, 2 or 4; ``layout`` order, as
-    the poses): :func:`jaxpose.assembly.boxes.rotational_symmetry`."""
-    return np.array(
-        [rotational_symmetry(boxes_from_layout(part, library)) for part in layout(state)], int
-    )
-
-
 def _pose_mismatch(
     stored: np.ndarray, fresh: np.ndarray, orders: np.ndarray
 ) -> tuple[float, float] | None:
@@ -361,6 +352,7 @@ def reproduce(
     first = next(iter(stored.values()))
     modalities = tuple(stored)
     pairs, mismatches = 0, []
+    hypotheses = model.hypotheses()  # per state, its sub-parts' boxes in pose order
     for t in _evenly(range(len(first.frames)), keyframes):
         frame = int(first.frames[t])
         chosen = _evenly(np.flatnonzero(first.scored[t]).tolist(), states)
@@ -371,7 +363,6 @@ def reproduce(
             restricted, view, modalities, frames="keyframes", reachable_only=False
         )
         pairs += len(chosen)
-        orders = {s: symmetry_orders(model.space.states[s], model.space.library) for s in chosen}
         for s in chosen:
             i = space.index(model.space.states[s])
             for modality in modalities:
@@ -379,7 +370,8 @@ def reproduce(
                 a, b = float(old.log_lik[t, s]), float(new.log_lik[0, i])
                 if not _log_lik_matches(a, b):
                     mismatches.append(Mismatch(modality, frame, s, "log_lik", a, b))
-                pose = _pose_mismatch(old.poses[t][s], new.poses[0][i], orders[s])
+                orders = [rotational_symmetry(boxes) for boxes in hypotheses[s]]
+                pose = _pose_mismatch(old.poses[t][s], new.poses[0][i], orders)
                 if pose is not None:
                     mismatches.append(Mismatch(modality, frame, s, "pose", *pose))
     return Reproduction(str(folder.root), pairs, tuple(mismatches))
